@@ -1,0 +1,395 @@
+"""Half car of the rear solid axle: body bounce and roll over an axle with bounce and roll (paper Fig. 2,
+eq. 5-12), with left and right road inputs.
+
+States, relative to the static equilibrium of the current design::
+
+    STATE = ("z_s", "phi_s", "z_u", "phi_u", "v_s", "omega_s", "v_u", "omega_u")
+
+z in m, phi in rad (positive lifts the left side, ISO 8855 roll about +x with y to the left), rates in
+m/s and rad/s. A point of the body at lateral position y moves z_s + y*phi_s (small angles, as eq. 9).
+
+Forces, compression positive (eq. 9-12 in the paper's notation, F_s here = -F_sleft etc.)::
+
+    s_L = s_static + (z_u + y_s phi_u) - (z_s + y_s phi_s)      travel at the left spring seat
+    F_L = spring(d0 + s_L) + stops(s_L) + damper(w_L) + k_arb (s_L - s_R)
+    w_L = (v_u + y_d omega_u) - (v_s + y_d omega_s)             velocity at the left damper mount
+    T_L = k_t (t0 + z_rL - z_u - y_t phi_u) + c_t (...)          tyre force (>= 0 with lift-off)
+    m_s a_s     = F_L + F_R - m_s g                               (eq. 5)
+    m_u a_u     = T_L + T_R - F_L - F_R - m_u g                   (eq. 6)
+    I_s alpha_s = y_s (E_L - E_R) + y_d (D_L - D_R)               (eq. 7; E elastic, D damper parts)
+    I_u alpha_u = y_t (T_L - T_R) - [y_s (E_L - E_R) + y_d (D_L - D_R)]     (eq. 8)
+
+The paper uses one track L for springs, dampers and tyres and no anti-roll bar; here the spring seats,
+damper mounts and wheels have their own half-tracks y_s, y_d, y_t from the vehicle description and the
+rear anti-roll bar acts between body and axle. Setting them equal and k_arb = 0 gives the paper's model.
+"""
+
+from __future__ import annotations
+
+import math
+from dataclasses import dataclass, replace
+from functools import cached_property
+
+import numpy as np
+
+from . import kernels
+from .characteristics import AntiRollBar, SuspensionLeg
+from .errors import SimulationError
+from .inputs import TrackInput
+from .response import TimeResponse
+from .statespace import RK4_STABILITY_LIMIT, StateSpace, check_dt, integrate_linear
+from .vehicle import GRAVITY, Vehicle
+
+STATE = ("z_s", "phi_s", "z_u", "phi_u", "v_s", "omega_s", "v_u", "omega_u")
+INPUTS = ("z_rL", "z_rR", "zd_rL", "zd_rR")
+OUTPUTS = ("z_s", "phi_s", "z_u", "phi_u", "a_s", "alpha_s", "a_u", "alpha_u", "travel_L", "travel_R",
+           "F_tyre_L", "F_tyre_R")
+UNITS = {"z_rL": "m", "z_rR": "m", "zd_rL": "m/s", "zd_rR": "m/s", "z_s": "m", "phi_s": "rad", "z_u": "m",
+         "phi_u": "rad", "v_s": "m/s", "omega_s": "rad/s", "v_u": "m/s", "omega_u": "rad/s",
+         "a_s": "m/s^2", "alpha_s": "rad/s^2", "a_u": "m/s^2", "alpha_u": "rad/s^2",
+         "travel_L": "m", "travel_R": "m", "F_susp_L": "N", "F_susp_R": "N", "F_tyre_L": "N",
+         "F_tyre_R": "N", "in_contact_L": "-", "in_contact_R": "-"}
+
+
+@dataclass(frozen=True)
+class HalfCarParams:
+    """Half-car parameters: masses kg, inertias kg m^2, half-tracks m, tyre N/m and N s/m."""
+
+    sprung_mass: float
+    roll_inertia: float
+    axle_mass: float
+    axle_roll_inertia: float
+    tyre_stiffness: float
+    tyre_damping: float
+    spring_half_track: float
+    damper_half_track: float
+    tyre_half_track: float
+    leg: SuspensionLeg
+    anti_roll_bar: AntiRollBar
+    tyre_liftoff: bool = True
+    gravity: float = GRAVITY
+
+    def __post_init__(self):
+        for name in ("sprung_mass", "roll_inertia", "axle_mass", "axle_roll_inertia", "tyre_stiffness",
+                     "spring_half_track", "damper_half_track", "tyre_half_track"):
+            v = getattr(self, name)
+            if not (isinstance(v, (int, float)) and math.isfinite(v) and v > 0.0):
+                raise ValueError(f"half car {name} must be a positive finite number, got {v!r}")
+        if not (math.isfinite(self.tyre_damping) and self.tyre_damping >= 0.0):
+            raise ValueError(f"half car tyre_damping must be >= 0, got {self.tyre_damping!r}")
+
+    @classmethod
+    def from_vehicle(cls, vehicle: Vehicle, spring: str = "linear", damper: str = "linear",
+                     tyre_liftoff: bool = True, anti_roll_bar: bool = True) -> HalfCarParams:
+        """The rear axle of ``vehicle``. The body's roll inertia is shared between the axles in
+        proportion to their sprung loads (the half car carries the rear share), the usual reduction of a
+        full body to an axle model."""
+        m, g = vehicle.mass, vehicle.geometry
+        arb = vehicle.rear.anti_roll_bar
+        if not anti_roll_bar:
+            arb = AntiRollBar(0.0, arb.track)
+        return cls(sprung_mass=m.sprung_rear, roll_inertia=m.sprung_roll_inertia * m.sprung_rear / m.sprung,
+                   axle_mass=m.unsprung_rear_axle, axle_roll_inertia=m.rear_axle_roll_inertia,
+                   tyre_stiffness=vehicle.tyre.vertical_stiffness, tyre_damping=vehicle.tyre.vertical_damping,
+                   spring_half_track=0.5 * g.rear_spring_track, damper_half_track=0.5 * g.rear_damper_track,
+                   tyre_half_track=0.5 * g.track_rear, leg=vehicle.rear_leg(spring, damper),
+                   anti_roll_bar=arb, tyre_liftoff=tyre_liftoff)
+
+    def with_scales(self, spring=None, damper=None) -> HalfCarParams:
+        """Scale the spring and/or damper of both sides (eq. 25; the paper keeps both sides identical)."""
+        return replace(self, leg=self.leg.with_scales(spring=spring, damper=damper))
+
+    @cached_property
+    def static_travel(self) -> float:
+        """Travel from the design ride height at static equilibrium [m], both sides."""
+        return self.leg.static_travel(0.5 * self.sprung_mass * self.gravity)
+
+    @property
+    def static_tyre_deflection(self) -> float:
+        """[m], each tyre."""
+        return 0.5 * (self.sprung_mass + self.axle_mass) * self.gravity / self.tyre_stiffness
+
+    @property
+    def arb_rate(self) -> float:
+        """[N/m] force at each spring seat per metre of left-right travel difference."""
+        return self.anti_roll_bar.roll_stiffness * self.anti_roll_bar.scale / (2.0 * self.spring_half_track) ** 2
+
+    @property
+    def is_linear(self) -> bool:
+        return self.leg.is_linear
+
+    @cached_property
+    def max_stable_dt(self) -> float:
+        """Largest stable RK4 step [s] with the stiffest elastic slope over the stop range and the
+        largest damper slope over +-3 m/s."""
+        leg = self.leg
+        travel = np.linspace(-leg.rebound_stop.clearance - 0.05, leg.bump_stop.clearance + 0.05, 121)
+        k = max(leg.elastic_slope(s) for s in travel)
+        c = max(leg.damper.slope(v) for v in np.linspace(-3.0, 3.0, 121))
+        A, _ = _matrices(self, k, c)
+        return RK4_STABILITY_LIMIT / float(np.max(np.abs(np.linalg.eigvals(A))))
+
+    def packed(self) -> tuple[np.ndarray, np.ndarray]:
+        hp = np.array([self.sprung_mass, self.roll_inertia, self.axle_mass, self.axle_roll_inertia,
+                       self.tyre_stiffness, self.tyre_damping, 1.0 if self.tyre_liftoff else 0.0,
+                       self.spring_half_track, self.damper_half_track, self.tyre_half_track, self.arb_rate,
+                       self.static_travel, self.static_tyre_deflection])
+        return self.leg.pack(), hp
+
+    def describe(self) -> dict:
+        return {"model": "half_car", "sprung_mass": self.sprung_mass, "roll_inertia": self.roll_inertia,
+                "axle_mass": self.axle_mass, "axle_roll_inertia": self.axle_roll_inertia,
+                "tyre_stiffness": self.tyre_stiffness, "tyre_damping": self.tyre_damping,
+                "spring_half_track": self.spring_half_track, "damper_half_track": self.damper_half_track,
+                "tyre_half_track": self.tyre_half_track, "arb_roll_stiffness": self.anti_roll_bar.roll_stiffness,
+                "tyre_liftoff": self.tyre_liftoff, "static_travel": self.static_travel,
+                "leg": self.leg.describe()}
+
+
+# ------------------------------------------------------------------------------------------------------
+# Reference implementation
+
+def _forces(p: HalfCarParams, x, u):
+    """Suspension and tyre forces (plain Python reference of eq. 9-12)."""
+    zs, ps, zu, pu, vs, ws, vu, wu = x
+    zl, zr, zld, zrd = u
+    ys, yd, yt = p.spring_half_track, p.damper_half_track, p.tyre_half_track
+    s0, t0, kt, ct = p.static_travel, p.static_tyre_deflection, p.tyre_stiffness, p.tyre_damping
+    sL = s0 + (zu + ys * pu) - (zs + ys * ps)
+    sR = s0 + (zu - ys * pu) - (zs - ys * ps)
+    wL = (vu + yd * wu) - (vs + yd * ws)
+    wR = (vu - yd * wu) - (vs - yd * ws)
+    farb = p.arb_rate * (sL - sR)
+    eL = p.leg.elastic_force(sL) + farb
+    eR = p.leg.elastic_force(sR) - farb
+    dL = p.leg.damper.force(wL)
+    dR = p.leg.damper.force(wR)
+    tL = kt * (t0 + zl - (zu + yt * pu)) + ct * (zld - (vu + yt * wu))
+    tR = kt * (t0 + zr - (zu - yt * pu)) + ct * (zrd - (vu - yt * wu))
+    if p.tyre_liftoff:
+        tL, tR = max(tL, 0.0), max(tR, 0.0)
+    return eL, eR, dL, dR, tL, tR
+
+
+def rhs(t: float, x, u, p: HalfCarParams) -> np.ndarray:
+    """dx/dt of the half car (reference). x = STATE, u = (z_rL, z_rR, zd_rL, zd_rR) [m, m, m/s, m/s]."""
+    eL, eR, dL, dR, tL, tR = _forces(p, x, u)
+    ys, yd, yt = p.spring_half_track, p.damper_half_track, p.tyre_half_track
+    fs0 = p.leg.elastic_force(p.static_travel)
+    fz = eL + eR + dL + dR - 2.0 * fs0
+    mz = ys * (eL - eR) + yd * (dL - dR)
+    tz = tL + tR - 2.0 * p.tyre_stiffness * p.static_tyre_deflection
+    tm = yt * (tL - tR)
+    return np.array([x[4], x[5], x[6], x[7], fz / p.sprung_mass, mz / p.roll_inertia,
+                     (tz - fz) / p.axle_mass, (tm - mz) / p.axle_roll_inertia])
+
+
+def _matrices(p: HalfCarParams, k: float, c: float):
+    """A, B of the linearised half car with spring rate k [N/m] and damper rate c [N s/m] per side.
+
+    With generalised coordinates q = (z_s, phi_s, z_u, phi_u), each element acts along a row vector G
+    (its compression is G q) and contributes -G^T F to the generalised forces."""
+    ys, yd, yt = p.spring_half_track, p.damper_half_track, p.tyre_half_track
+    gsL, gsR = np.array([-1.0, -ys, 1.0, ys]), np.array([-1.0, ys, 1.0, -ys])
+    gdL, gdR = np.array([-1.0, -yd, 1.0, yd]), np.array([-1.0, yd, 1.0, -yd])
+    gtL, gtR = np.array([0.0, 0.0, -1.0, -yt]), np.array([0.0, 0.0, -1.0, yt])  # tyre: z_r + G q
+    dg = gsL - gsR
+    K = (k * (np.outer(gsL, gsL) + np.outer(gsR, gsR)) + p.arb_rate * np.outer(dg, dg)
+         + p.tyre_stiffness * (np.outer(gtL, gtL) + np.outer(gtR, gtR)))
+    C = c * (np.outer(gdL, gdL) + np.outer(gdR, gdR)) + p.tyre_damping * (np.outer(gtL, gtL) + np.outer(gtR, gtR))
+    Minv = np.diag(1.0 / np.array([p.sprung_mass, p.roll_inertia, p.axle_mass, p.axle_roll_inertia]))
+    A = np.block([[np.zeros((4, 4)), np.eye(4)], [-Minv @ K, -Minv @ C]])
+    Bq = -Minv @ np.column_stack([p.tyre_stiffness * gtL, p.tyre_stiffness * gtR,
+                                  p.tyre_damping * gtL, p.tyre_damping * gtR])
+    B = np.vstack([np.zeros((4, 4)), Bq])
+    return A, B
+
+
+def state_space(p: HalfCarParams) -> StateSpace:
+    """State-space form of the linear half car about static equilibrium.
+
+    Inputs (z_rL, z_rR [m], zd_rL, zd_rR [m/s]); outputs z_s [m], phi_s [rad], z_u [m], phi_u [rad],
+    a_s [m/s^2], alpha_s [rad/s^2], a_u [m/s^2], alpha_u [rad/s^2], travel_L/R [m] (dynamic part),
+    F_tyre_L/R [N] (dynamic part). Valid while the stops are clear and both tyres in contact.
+    """
+    if not p.is_linear:
+        raise ValueError("state_space needs a linear spring and damper with symmetric scale factors")
+    k = p.leg.spring.slope(p.leg.design_deflection + p.static_travel)
+    c = p.leg.damper.slope(0.0)
+    A, B = _matrices(p, k, c)
+    ys, yt, kt, ct = p.spring_half_track, p.tyre_half_track, p.tyre_stiffness, p.tyre_damping
+    C = np.zeros((12, 8))
+    D = np.zeros((12, 4))
+    C[:4, :4] = np.eye(4)
+    C[4:8] = A[4:]
+    D[4:8] = B[4:]
+    C[8, :4] = [-1.0, -ys, 1.0, ys]
+    C[9, :4] = [-1.0, ys, 1.0, -ys]
+    C[10] = [0, 0, -kt, -kt * yt, 0, 0, -ct, -ct * yt]
+    C[11] = [0, 0, -kt, kt * yt, 0, 0, -ct, ct * yt]
+    D[10] = [kt, 0, ct, 0]
+    D[11] = [0, kt, 0, ct]
+    return StateSpace(A, B, C, D, states=STATE, inputs=INPUTS, outputs=OUTPUTS)
+
+
+def natural_frequencies(p: HalfCarParams) -> np.ndarray:
+    """Undamped natural frequencies [Hz] (body bounce, body roll, axle hop, axle tramp, sorted) of the
+    linearised half car at static equilibrium."""
+    k = p.leg.elastic_slope(p.static_travel)
+    A, _ = _matrices(replace(p, tyre_damping=0.0), k, 0.0)
+    w = np.sort(np.abs(np.linalg.eigvals(A).imag))[::2]
+    return w / (2 * np.pi)
+
+
+# ------------------------------------------------------------------------------------------------------
+# Simulation
+
+def _check_inputs(left: TrackInput, right: TrackInput):
+    if left.dt != right.dt or left.z.size != right.z.size:
+        raise ValueError("left and right road inputs must have the same time step and length")
+
+
+def _response(p: HalfCarParams, left: TrackInput, right: TrackInput, out: np.ndarray) -> TimeResponse:
+    s0, ys = p.static_travel, p.spring_half_track
+    zs, ps, zu, pu = out[:, 0], out[:, 1], out[:, 2], out[:, 3]
+    sig = {"z_rL": left.z_out.copy(), "z_rR": right.z_out.copy(), "zd_rL": left.zd_out.copy(),
+           "zd_rR": right.zd_out.copy()}
+    for i, name in enumerate(STATE):
+        sig[name] = out[:, i]
+    for i, name in enumerate(("a_s", "alpha_s", "a_u", "alpha_u", "F_susp_L", "F_susp_R", "F_tyre_L",
+                              "F_tyre_R")):
+        sig[name] = out[:, 8 + i]
+    sig["travel_L"] = s0 + (zu + ys * pu) - (zs + ys * ps)
+    sig["travel_R"] = s0 + (zu - ys * pu) - (zs - ys * ps)
+    sig["in_contact_L"] = (sig["F_tyre_L"] > 0.0).astype(float)
+    sig["in_contact_R"] = (sig["F_tyre_R"] > 0.0).astype(float)
+    return TimeResponse(left.t, sig, dict(UNITS), {"model": "half_car", "static_travel": s0})
+
+
+def _linear_outputs(p: HalfCarParams, left: TrackInput, right: TrackInput) -> np.ndarray | None:
+    ss = state_space(p)
+    U = np.column_stack([left.z, right.z, left.zd, right.zd])
+    X = integrate_linear(ss, U, left.dt, "half car")
+    u0 = U[::2]
+    Y = X @ ss.C.T + u0 @ ss.D.T
+    leg = p.leg
+    s0 = p.static_travel
+    tr = s0 + Y[:, 8:10]
+    if np.any(tr > leg.bump_stop.clearance) or np.any(tr < -leg.rebound_stop.clearance):
+        return None
+    t0 = p.tyre_stiffness * p.static_tyre_deflection
+    ft = t0 + Y[:, 10:12]
+    if p.tyre_liftoff and np.any(ft < 0.0):
+        return None
+    # suspension force at each side (spring seat + damper mount + bar), total including static load
+    k = leg.spring.slope(leg.design_deflection + s0)
+    c = leg.damper.slope(0.0)
+    yd = p.damper_half_track
+    vs, ws, vu, wu = X[:, 4], X[:, 5], X[:, 6], X[:, 7]
+    dsl, dsr = Y[:, 8], Y[:, 9]
+    wl = (vu + yd * wu) - (vs + yd * ws)
+    wr = (vu - yd * wu) - (vs - yd * ws)
+    farb = p.arb_rate * (dsl - dsr)
+    fs0 = 0.5 * p.sprung_mass * p.gravity
+    fl = fs0 + k * dsl + c * wl + farb
+    fr = fs0 + k * dsr + c * wr - farb
+    return np.column_stack([X, Y[:, 4:8], fl, fr, ft])
+
+
+def simulate(p: HalfCarParams, left: TrackInput, right: TrackInput, x0=None) -> TimeResponse:
+    """Simulate the half car over left and right road inputs with RK4 at step ``left.dt``.
+
+    Linear designs run as the equivalent linear recurrence while the stops stay clear and the tyres in
+    contact; otherwise the compiled RK4 kernel runs. The response holds the states, a_s [m/s^2],
+    alpha_s [rad/s^2] (body roll acceleration), a_u, alpha_u, travel_L/R [m] from the design ride height,
+    F_susp_L/R and F_tyre_L/R [N] (totals) and in_contact_L/R. ``phi_s`` is the body roll angle [rad].
+    """
+    _check_inputs(left, right)
+    if x0 is None and p.is_linear:
+        out = _linear_outputs(p, left, right)
+        if out is not None:
+            return _response(p, left, right, out)
+    return _simulate_rk4(p, left, right, np.zeros(8) if x0 is None else np.asarray(x0, dtype=float))
+
+
+def _simulate_rk4(p, left, right, x0):
+    check_dt(left.dt, p.max_stable_dt, "half car")
+    leg, hp = p.packed()
+    out = np.empty((left.n_steps + 1, 16))
+    bad = kernels.half_car_rk4(leg, leg, hp, left.dt, left.z, left.zd, right.z, right.zd, x0, out)
+    if bad >= 0:
+        raise SimulationError(f"half car simulation diverged at t = {bad * left.dt:.4f} s "
+                              "(non-finite state); check the characteristic and the road")
+    return _response(p, left, right, out)
+
+
+def simulate_rk4(p: HalfCarParams, left: TrackInput, right: TrackInput) -> TimeResponse:
+    """Always the compiled nonlinear RK4 kernel (used to check the linear fast path)."""
+    _check_inputs(left, right)
+    return _simulate_rk4(p, left, right, np.zeros(8))
+
+
+def simulate_batch(designs: list[HalfCarParams], left: TrackInput,
+                   right: TrackInput) -> list[TimeResponse | SimulationError]:
+    """Simulate many designs on one road pair; nonlinear ones in parallel (numba prange)."""
+    _check_inputs(left, right)
+    res: list = [None] * len(designs)
+    rk4 = []
+    for i, d in enumerate(designs):
+        if d.is_linear:
+            try:
+                out = _linear_outputs(d, left, right)
+            except SimulationError as e:
+                res[i] = e
+                continue
+            if out is not None:
+                res[i] = _response(d, left, right, out)
+                continue
+        check_dt(left.dt, d.max_stable_dt, "half car")
+        rk4.append(i)
+    if rk4:
+        packs = [designs[i].packed() for i in rk4]
+        width = max(lp.size for lp, _ in packs)
+        legs = np.zeros((len(rk4), width))
+        for j, (lp, _) in enumerate(packs):
+            legs[j, :lp.size] = lp
+        hps = np.array([hp for _, hp in packs])
+        outs = np.empty((len(rk4), left.n_steps + 1, 16))
+        status = np.empty(len(rk4), dtype=np.int64)
+        kernels.half_car_batch(legs, legs, hps, left.dt, left.z, left.zd, right.z, right.zd, np.zeros(8),
+                               outs, status)
+        for j, i in enumerate(rk4):
+            if status[j] >= 0:
+                res[i] = SimulationError(f"half car simulation diverged at t = {status[j] * left.dt:.4f} s")
+            else:
+                res[i] = _response(designs[i], left, right, outs[j])
+    return res
+
+
+def simulate_reference(p: HalfCarParams, left: TrackInput, right: TrackInput, rtol: float = 1e-9,
+                       atol: float = 1e-12, method: str = "RK45") -> TimeResponse:
+    """The same model with ``scipy.integrate.solve_ivp`` and the plain ``rhs`` (reference/baseline)."""
+    from scipy.integrate import solve_ivp
+    from scipy.interpolate import CubicHermiteSpline
+
+    _check_inputs(left, right)
+    th = np.arange(left.z.size) * (0.5 * left.dt)
+    zl, zr = CubicHermiteSpline(th, left.z, left.zd), CubicHermiteSpline(th, right.z, right.zd)
+    zld, zrd = zl.derivative(), zr.derivative()
+
+    def f(t, x):
+        return rhs(t, x, (float(zl(t)), float(zr(t)), float(zld(t)), float(zrd(t))), p)
+
+    sol = solve_ivp(f, (0.0, left.t[-1]), np.zeros(8), method=method, t_eval=left.t, rtol=rtol, atol=atol,
+                    max_step=0.5 * left.dt)
+    if not sol.success:
+        raise SimulationError(f"solve_ivp failed: {sol.message}")
+    out = np.empty((left.t.size, 16))
+    for k, x in enumerate(sol.y.T):
+        u = (left.z_out[k], right.z_out[k], left.zd_out[k], right.zd_out[k])
+        d = rhs(0.0, x, u, p)
+        eL, eR, dL, dR, tL, tR = _forces(p, x, u)
+        out[k, :8] = x
+        out[k, 8:12] = d[4:]
+        out[k, 12:] = (eL + dL, eR + dR, tL, tR)
+    return _response(p, left, right, out)

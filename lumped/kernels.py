@@ -1,0 +1,349 @@
+"""Compiled (numba) simulation loops for the lumped models.
+
+These are the fast paths the optimiser calls thousands of times. Each kernel has a plain-Python
+reference: :func:`packed_force` mirrors the ``force`` methods of :mod:`lumped.characteristics`, and the
+RK4 loops integrate exactly the equations of ``quarter_car.rhs`` / ``half_car.rhs``. The tests compare
+them (``tests/test_characteristics.py``, ``tests/test_quarter_car.py``, ``tests/test_half_car.py``).
+
+Integration: classical fourth-order Runge-Kutta with a fixed step ``dt``; the road is supplied on the
+half-step grid (2n+1 samples at t = j dt/2) so that the midpoint stages see the true road, not an
+interpolation.
+
+Accelerations are recorded from the first RK4 stage, i.e. the exact model derivative at each output time.
+"""
+
+from __future__ import annotations
+
+import math
+
+import numpy as np
+from numba import njit, prange
+
+from .characteristics import KIND_EXP, KIND_LINEAR, KIND_TABLE
+
+_KL = KIND_LINEAR
+_KT = KIND_TABLE
+_KE = KIND_EXP
+
+
+@njit(cache=True, inline="always")
+def packed_force(buf, off, x):
+    """Force of the packed characteristic starting at buf[off] (see ``pack()`` of each class)."""
+    kind = buf[off]
+    s = buf[off + 1] if x >= 0.0 else buf[off + 2]
+    if kind == _KL:
+        return s * buf[off + 3] * x
+    if kind == _KT:
+        n = int(buf[off + 3])
+        xs = off + 4
+        fs = xs + n
+        ds = fs + n
+        if x <= buf[xs]:
+            return s * (buf[fs] + buf[ds] * (x - buf[xs]))
+        if x >= buf[xs + n - 1]:
+            return s * (buf[fs + n - 1] + buf[ds + n - 1] * (x - buf[xs + n - 1]))
+        lo = 0
+        hi = n - 1
+        while hi - lo > 1:  # bisection: buf[xs+lo] <= x < buf[xs+hi]
+            mid = (lo + hi) >> 1
+            if buf[xs + mid] <= x:
+                lo = mid
+            else:
+                hi = mid
+        x0 = buf[xs + lo]
+        h = buf[xs + lo + 1] - x0
+        t = (x - x0) / h
+        t2 = t * t
+        t3 = t2 * t
+        return s * ((2.0 * t3 - 3.0 * t2 + 1.0) * buf[fs + lo] + (t3 - 2.0 * t2 + t) * h * buf[ds + lo]
+                    + (-2.0 * t3 + 3.0 * t2) * buf[fs + lo + 1] + (t3 - t2) * h * buf[ds + lo + 1])
+    if kind == _KE:
+        p = off + 3
+        if x >= 0.0:
+            vmax = buf[p + 9]
+            if x > vmax:
+                return s * (buf[p + 12] + buf[p + 13] * (x - vmax))
+            return s * (buf[p] * math.exp(-buf[p + 1] * x) + buf[p + 2] * math.exp(buf[p + 3] * x)) * x
+        vmin = buf[p + 8]
+        if x < vmin:
+            return s * (buf[p + 10] + buf[p + 11] * (x - vmin))
+        return s * (buf[p + 4] * math.exp(-buf[p + 5] * x) + buf[p + 6] * math.exp(buf[p + 7] * x)) * x
+    return 0.0
+
+
+@njit(cache=True, inline="never")
+def _stop_force(buf, off, x):
+    """Out-of-line evaluation for the rarely engaged stops (keeps the RK4 loop body small)."""
+    return packed_force(buf, off, x)
+
+
+@njit(cache=True, inline="always")
+def leg_layout(leg):
+    """Unpack the header of a packed SuspensionLeg once per run: (design_deflection, bump clearance,
+    rebound clearance, offsets of spring, damper, bump shape, rebound shape). Reading these from the
+    array inside every force evaluation made the quarter-car loop about 2x slower (measured)."""
+    return (leg[0], leg[1], leg[2], int(leg[3]), int(leg[4]), int(leg[5]), int(leg[6]))
+
+
+@njit(cache=True, inline="always")
+def leg_elastic(leg, lay, travel):
+    """Spring + bump stop + rebound stop force [N] of a packed SuspensionLeg at travel [m]."""
+    f = packed_force(leg, lay[3], lay[0] + travel)
+    pb = travel - lay[1]
+    if pb > 0.0:
+        f += _stop_force(leg, lay[5], pb)
+    pr = -travel - lay[2]
+    if pr > 0.0:
+        f -= _stop_force(leg, lay[6], pr)
+    return f
+
+
+@njit(cache=True, inline="always")
+def leg_damper(leg, lay, velocity):
+    return packed_force(leg, lay[4], velocity)
+
+
+@njit(cache=True)
+def packed_force_array(buf, x):
+    out = np.empty(x.size)
+    for i in range(x.size):
+        out[i] = packed_force(buf, 0, x[i])
+    return out
+
+
+@njit(cache=True)
+def leg_force_array(leg, travel, velocity):
+    lay = leg_layout(leg)
+    out = np.empty(travel.size)
+    for i in range(travel.size):
+        out[i] = leg_elastic(leg, lay, travel[i]) + leg_damper(leg, lay, velocity[i])
+    return out
+
+
+# --------------------------------------------------------------------------------------------------------
+# Quarter car (paper eq. 1-4), states relative to static equilibrium.
+# qp = [m_s, m_u, k_t, c_t, liftoff, travel0, tyre_deflection0]
+
+@njit(cache=True)
+def _qc_acc(leg, lay, ms, mu, kt, ct, liftoff, s0, d0, fs0, zs, zu, vs, vu, zr, zrd):
+    # leg force written out (not via leg_elastic): one level of inlining compiles to ~2x faster code
+    tr = s0 + zu - zs
+    fs = packed_force(leg, lay[3], lay[0] + tr) + packed_force(leg, lay[4], vu - vs)
+    if tr > lay[1]:
+        fs += _stop_force(leg, lay[5], tr - lay[1])
+    if -tr > lay[2]:
+        fs -= _stop_force(leg, lay[6], -tr - lay[2])
+    ft = kt * (d0 + zr - zu) + ct * (zrd - vu)
+    if liftoff and ft < 0.0:
+        ft = 0.0
+    # static forces subtracted exactly, so a car on a flat road does not move (paper step 1b)
+    return (fs - fs0) / ms, (ft - kt * d0 - (fs - fs0)) / mu, fs, ft
+
+
+@njit(cache=True)
+def quarter_car_rk4(leg, qp, dt, zr, zrd, x0, out):
+    """Integrate the quarter car. zr, zrd: road height [m] and rate [m/s] on the half-step grid (2n+1).
+    out: (n+1, 8) array filled with z_s, z_u, v_s, v_u, a_s, a_u, F_susp, F_tyre. Returns the index of
+    the first non-finite sample or -1."""
+    ms, mu, kt, ct = qp[0], qp[1], qp[2], qp[3]
+    liftoff = qp[4] != 0.0
+    s0, d0 = qp[5], qp[6]
+    lay = leg_layout(leg)
+    fs0 = leg_elastic(leg, lay, s0)
+    n = (zr.size - 1) // 2
+    zs, zu, vs, vu = x0[0], x0[1], x0[2], x0[3]
+    h = 0.5 * dt
+    for k in range(n + 1):
+        j = 2 * k
+        a1, b1, f1, t1 = _qc_acc(leg, lay, ms, mu, kt, ct, liftoff, s0, d0, fs0, zs, zu, vs, vu, zr[j], zrd[j])
+        out[k, 0] = zs
+        out[k, 1] = zu
+        out[k, 2] = vs
+        out[k, 3] = vu
+        out[k, 4] = a1
+        out[k, 5] = b1
+        out[k, 6] = f1
+        out[k, 7] = t1
+        if not (math.isfinite(zs) and math.isfinite(zu) and math.isfinite(a1) and math.isfinite(b1)):
+            return k
+        if k == n:
+            break
+        a2, b2, _, _ = _qc_acc(leg, lay, ms, mu, kt, ct, liftoff, s0, d0, fs0, zs + h * vs, zu + h * vu,
+                               vs + h * a1, vu + h * b1, zr[j + 1], zrd[j + 1])
+        vs2 = vs + h * a1
+        vu2 = vu + h * b1
+        a3, b3, _, _ = _qc_acc(leg, lay, ms, mu, kt, ct, liftoff, s0, d0, fs0, zs + h * vs2, zu + h * vu2,
+                               vs + h * a2, vu + h * b2, zr[j + 1], zrd[j + 1])
+        vs3 = vs + h * a2
+        vu3 = vu + h * b2
+        vs4 = vs + dt * a3
+        vu4 = vu + dt * b3
+        a4, b4, _, _ = _qc_acc(leg, lay, ms, mu, kt, ct, liftoff, s0, d0, fs0, zs + dt * vs3, zu + dt * vu3,
+                               vs4, vu4, zr[j + 2], zrd[j + 2])
+        zs += dt / 6.0 * (vs + 2.0 * vs2 + 2.0 * vs3 + vs4)
+        zu += dt / 6.0 * (vu + 2.0 * vu2 + 2.0 * vu3 + vu4)
+        vs += dt / 6.0 * (a1 + 2.0 * a2 + 2.0 * a3 + a4)
+        vu += dt / 6.0 * (b1 + 2.0 * b2 + 2.0 * b3 + b4)
+    return -1
+
+
+# --------------------------------------------------------------------------------------------------------
+# Half car (paper eq. 5-12): body bounce z_s and roll phi_s, axle bounce z_u and roll phi_u.
+# hp = [m_s, I_s, m_u, I_u, k_t, c_t, liftoff, y_spring, y_damper, y_tyre, k_arb, travel0, d0]
+# (y_* are half-tracks [m]; phi positive lifts the left side).
+
+@njit(cache=True, inline="always")
+def _hc_acc(legL, layL, legR, layR, hp, fs0, zs, ps, zu, pu, vzs, vps, vzu, vpu, zl, zld, zrr, zrrd):
+    ms, Is, mu, Iu, kt, ct = hp[0], hp[1], hp[2], hp[3], hp[4], hp[5]
+    ys, yd, yt, karb, s0, d0 = hp[7], hp[8], hp[9], hp[10], hp[11], hp[12]
+    # travel at the spring seats and velocity at the damper mounts (eq. 9-10), compression positive
+    sL = s0 + (zu + ys * pu) - (zs + ys * ps)
+    sR = s0 + (zu - ys * pu) - (zs - ys * ps)
+    wL = (vzu + yd * vpu) - (vzs + yd * vps)
+    wR = (vzu - yd * vpu) - (vzs - yd * vps)
+    farb = karb * (sL - sR)
+    eL = leg_elastic(legL, layL, sL) + farb
+    eR = leg_elastic(legR, layR, sR) - farb
+    dL = leg_damper(legL, layL, wL)
+    dR = leg_damper(legR, layR, wR)
+    # tyres (eq. 11-12) at the wheel track
+    tL = kt * (d0 + zl - (zu + yt * pu)) + ct * (zld - (vzu + yt * vpu))
+    tR = kt * (d0 + zrr - (zu - yt * pu)) + ct * (zrrd - (vzu - yt * vpu))
+    if hp[6] != 0.0:
+        if tL < 0.0:
+            tL = 0.0
+        if tR < 0.0:
+            tR = 0.0
+    fz = eL + eR + dL + dR - 2.0 * fs0  # net suspension force on the body above static
+    mz = ys * (eL - eR) + yd * (dL - dR)  # roll moment on the body (ARB included in e*)
+    tz = tL + tR - 2.0 * kt * d0
+    tm = yt * (tL - tR)
+    return (fz / ms, mz / Is, (tz - fz) / mu, (tm - mz) / Iu,
+            eL + dL, eR + dR, tL, tR)
+
+
+@njit(cache=True)
+def half_car_rk4(legL, legR, hp, dt, zl, zld, zrr, zrrd, x0, out):
+    """Integrate the half car. out: (n+1, 16): z_s, phi_s, z_u, phi_u, their rates, their accelerations,
+    F_susp_L, F_susp_R, F_tyre_L, F_tyre_R. Returns the index of the first non-finite sample or -1."""
+    layL = leg_layout(legL)
+    layR = leg_layout(legR)
+    fs0 = leg_elastic(legL, layL, hp[11])
+    n = (zl.size - 1) // 2
+    x = np.empty(8)
+    for i in range(8):
+        x[i] = x0[i]
+    xs = np.empty(8)
+    k1 = np.empty(8)
+    k2 = np.empty(8)
+    k3 = np.empty(8)
+    k4 = np.empty(8)
+    h = 0.5 * dt
+    for k in range(n + 1):
+        j = 2 * k
+        r = _hc_acc(legL, layL, legR, layR, hp, fs0, x[0], x[1], x[2], x[3], x[4], x[5], x[6], x[7],
+                    zl[j], zld[j], zrr[j], zrrd[j])
+        for i in range(4):
+            k1[i] = x[4 + i]
+            k1[4 + i] = r[i]
+        for i in range(8):
+            out[k, i] = x[i]
+        for i in range(4):
+            out[k, 8 + i] = r[i]
+            out[k, 12 + i] = r[4 + i]
+        ok = True
+        for i in range(8):
+            if not math.isfinite(x[i]):
+                ok = False
+        if not ok or not (math.isfinite(r[0]) and math.isfinite(r[1])):
+            return k
+        if k == n:
+            break
+        for i in range(8):
+            xs[i] = x[i] + h * k1[i]
+        r = _hc_acc(legL, layL, legR, layR, hp, fs0, xs[0], xs[1], xs[2], xs[3], xs[4], xs[5], xs[6], xs[7],
+                    zl[j + 1], zld[j + 1], zrr[j + 1], zrrd[j + 1])
+        for i in range(4):
+            k2[i] = xs[4 + i]
+            k2[4 + i] = r[i]
+        for i in range(8):
+            xs[i] = x[i] + h * k2[i]
+        r = _hc_acc(legL, layL, legR, layR, hp, fs0, xs[0], xs[1], xs[2], xs[3], xs[4], xs[5], xs[6], xs[7],
+                    zl[j + 1], zld[j + 1], zrr[j + 1], zrrd[j + 1])
+        for i in range(4):
+            k3[i] = xs[4 + i]
+            k3[4 + i] = r[i]
+        for i in range(8):
+            xs[i] = x[i] + dt * k3[i]
+        r = _hc_acc(legL, layL, legR, layR, hp, fs0, xs[0], xs[1], xs[2], xs[3], xs[4], xs[5], xs[6], xs[7],
+                    zl[j + 2], zld[j + 2], zrr[j + 2], zrrd[j + 2])
+        for i in range(4):
+            k4[i] = xs[4 + i]
+            k4[4 + i] = r[i]
+        for i in range(8):
+            x[i] += dt / 6.0 * (k1[i] + 2.0 * k2[i] + 2.0 * k3[i] + k4[i])
+    return -1
+
+
+@njit(cache=True, parallel=True)
+def quarter_car_batch(legs, qps, dt, zr, zrd, x0, outs, status):
+    """Run many quarter cars (one row of ``legs``/``qps`` each) on the same road, in parallel."""
+    for i in prange(legs.shape[0]):
+        status[i] = quarter_car_rk4(legs[i], qps[i], dt, zr, zrd, x0, outs[i])
+
+
+@njit(cache=True, parallel=True)
+def half_car_batch(legsL, legsR, hps, dt, zl, zld, zrr, zrrd, x0, outs, status):
+    """Run many half cars on the same road pair, in parallel."""
+    for i in prange(legsL.shape[0]):
+        status[i] = half_car_rk4(legsL[i], legsR[i], hps[i], dt, zl, zld, zrr, zrrd, x0, outs[i])
+
+
+# --------------------------------------------------------------------------------------------------------
+# Linear fast path: RK4 applied to x' = A x + B u is a fixed linear recurrence
+#     x[k+1] = P x[k] + Q0 u[k] + Qh u[k+1/2] + Q1 u[k+1],
+# so a linear design is integrated with matrix-vector products only, giving the same numbers as the RK4
+# loop above (to rounding). ``rk4_matrices`` builds P, Q0, Qh, Q1 from (A, B); tests check the two paths.
+
+def rk4_matrices(A: np.ndarray, B: np.ndarray, dt: float):
+    """(P, Q0, Qh, Q1) of one RK4 step of x' = A x + B u with inputs at t, t + dt/2, t + dt."""
+    n = A.shape[0]
+    h = dt
+    A2 = A @ A
+    A3 = A2 @ A
+    A4 = A3 @ A
+    P = np.eye(n) + h * A + h ** 2 / 2 * A2 + h ** 3 / 6 * A3 + h ** 4 / 24 * A4
+    # k1 = A x + B u0; k2 = A x + h/2 A k1 + B uh; k3 = A x + h/2 A k2 + B uh; k4 = A x + h A k3 + B u1
+    # x+ = x + h/6 (k1 + 2 k2 + 2 k3 + k4); collect the coefficients of u0, uh, u1:
+    Q0 = h / 6 * (np.eye(n) + h * A + h ** 2 / 2 * A2 + h ** 3 / 4 * A3) @ B
+    Qh = h / 6 * (4 * np.eye(n) + 2 * h * A + h ** 2 / 2 * A2) @ B
+    Q1 = h / 6 * B
+    return P, Q0, Qh, Q1
+
+
+@njit(cache=True)
+def linear_recurrence(P, Q0, Qh, Q1, U, x0, X):
+    """X[k] = state at step k. U: (2n+1, m) inputs on the half-step grid. X: (n+1, nx) output."""
+    nx = P.shape[0]
+    m = U.shape[1]
+    n = (U.shape[0] - 1) // 2
+    x = np.empty(nx)
+    y = np.empty(nx)
+    for i in range(nx):
+        x[i] = x0[i]
+    for k in range(n + 1):
+        for i in range(nx):
+            X[k, i] = x[i]
+        if k == n:
+            break
+        j = 2 * k
+        for i in range(nx):
+            acc = 0.0
+            for c in range(nx):
+                acc += P[i, c] * x[c]
+            for c in range(m):
+                acc += Q0[i, c] * U[j, c] + Qh[i, c] * U[j + 1, c] + Q1[i, c] * U[j + 2, c]
+            y[i] = acc
+        for i in range(nx):
+            x[i] = y[i]
+    return -1

@@ -1,0 +1,309 @@
+"""Quarter car of the front independent suspension (paper Fig. 1, eq. 1-4).
+
+States (relative to the static equilibrium of the current design, paper step 1b)::
+
+    STATE = ("z_s", "z_u", "v_s", "v_u")   # body and wheel displacement [m], velocity [m/s]
+
+Equations (compression-positive suspension force F_s pushes the body up and the wheel down)::
+
+    m_s a_s = F_s - m_s g                                   (eq. 1 linear, eq. 2 nonlinear damper)
+    m_u a_u = F_t - F_s - m_u g                             (eq. 3 linear, eq. 4 nonlinear damper)
+    F_s = spring(d0 + s) + stops(s) + damper(ds/dt),   s = s_static + z_u - z_s   (travel from design)
+    F_t = k_t (t0 + z_r - z_u) + c_t (dz_r/dt - v_u),  F_t >= 0 when tyre lift-off is modelled
+
+The linear spring/damper case of these equations is exactly the paper's eq. 1 and 3 with
+b_s = c, k_s = k, b_u = c_t, k_u = k_t.
+
+``simulate`` runs the compiled RK4 kernel; ``rhs`` is the plain reference used with
+``scipy.integrate.solve_ivp`` in tests and the benchmark.
+"""
+
+from __future__ import annotations
+
+import math
+from dataclasses import dataclass, replace
+from functools import cached_property
+
+import numpy as np
+
+from . import kernels
+from .characteristics import SuspensionLeg
+from .errors import SimulationError
+from .inputs import TrackInput
+from .response import TimeResponse
+from .statespace import RK4_STABILITY_LIMIT, StateSpace, check_dt, integrate_linear
+from .vehicle import GRAVITY, Vehicle
+
+STATE = ("z_s", "z_u", "v_s", "v_u")
+INPUTS = ("z_r", "zd_r")
+OUTPUTS = ("z_s", "z_u", "a_s", "a_u", "travel", "F_tyre")
+UNITS = {"z_r": "m", "zd_r": "m/s", "z_s": "m", "z_u": "m", "v_s": "m/s", "v_u": "m/s", "a_s": "m/s^2",
+         "a_u": "m/s^2", "travel": "m", "travel_velocity": "m/s", "F_susp": "N", "F_tyre": "N",
+         "in_contact": "-"}
+
+
+@dataclass(frozen=True)
+class QuarterCarParams:
+    """Parameters of the quarter car. Masses in kg, tyre stiffness N/m, tyre damping N s/m."""
+
+    sprung_mass: float
+    unsprung_mass: float
+    tyre_stiffness: float
+    tyre_damping: float
+    leg: SuspensionLeg
+    tyre_liftoff: bool = True
+    gravity: float = GRAVITY
+
+    def __post_init__(self):
+        for name in ("sprung_mass", "unsprung_mass", "tyre_stiffness"):
+            v = getattr(self, name)
+            if not (isinstance(v, (int, float)) and math.isfinite(v) and v > 0.0):
+                raise ValueError(f"quarter car {name} must be a positive finite number, got {v!r}")
+        if not (math.isfinite(self.tyre_damping) and self.tyre_damping >= 0.0):
+            raise ValueError(f"quarter car tyre_damping must be >= 0, got {self.tyre_damping!r}")
+
+    @classmethod
+    def from_vehicle(cls, vehicle: Vehicle, spring: str = "linear", damper: str = "linear",
+                     tyre_liftoff: bool = True) -> QuarterCarParams:
+        """One front corner of ``vehicle`` with the chosen spring and damper variants."""
+        m = vehicle.mass
+        return cls(sprung_mass=m.sprung_front_corner, unsprung_mass=m.unsprung_front_corner,
+                   tyre_stiffness=vehicle.tyre.vertical_stiffness, tyre_damping=vehicle.tyre.vertical_damping,
+                   leg=vehicle.front_leg(spring, damper), tyre_liftoff=tyre_liftoff)
+
+    def with_scales(self, spring=None, damper=None) -> QuarterCarParams:
+        """Scale the spring and/or damper (eq. 25); each is a factor or a (compression, extension) pair."""
+        return replace(self, leg=self.leg.with_scales(spring=spring, damper=damper))
+
+    @cached_property
+    def static_travel(self) -> float:
+        """Travel from the design ride height at static equilibrium [m] (0 for the base design)."""
+        return self.leg.static_travel(self.sprung_mass * self.gravity)
+
+    @property
+    def static_tyre_deflection(self) -> float:
+        """[m]"""
+        return (self.sprung_mass + self.unsprung_mass) * self.gravity / self.tyre_stiffness
+
+    @property
+    def is_linear(self) -> bool:
+        return self.leg.is_linear
+
+    @cached_property
+    def max_stable_dt(self) -> float:
+        """Largest stable RK4 step [s] for this design (see :func:`max_stable_dt`)."""
+        return max_stable_dt(self)
+
+    def packed(self) -> tuple[np.ndarray, np.ndarray]:
+        qp = np.array([self.sprung_mass, self.unsprung_mass, self.tyre_stiffness, self.tyre_damping,
+                       1.0 if self.tyre_liftoff else 0.0, self.static_travel, self.static_tyre_deflection])
+        return self.leg.pack(), qp
+
+    def describe(self) -> dict:
+        return {"model": "quarter_car", "sprung_mass": self.sprung_mass, "unsprung_mass": self.unsprung_mass,
+                "tyre_stiffness": self.tyre_stiffness, "tyre_damping": self.tyre_damping,
+                "tyre_liftoff": self.tyre_liftoff, "static_travel": self.static_travel,
+                "leg": self.leg.describe()}
+
+
+# ------------------------------------------------------------------------------------------------------
+# Reference implementation
+
+def rhs(t: float, x, u, p: QuarterCarParams) -> np.ndarray:
+    """dx/dt of the quarter car (reference; plain Python). x = STATE, u = (z_r [m], zd_r [m/s])."""
+    zs, zu, vs, vu = x
+    zr, zrd = u
+    ms, mu, kt, ct = p.sprung_mass, p.unsprung_mass, p.tyre_stiffness, p.tyre_damping
+    s0, t0 = p.static_travel, p.static_tyre_deflection
+    fs0 = p.leg.elastic_force(s0)
+    fs = p.leg.force(s0 + zu - zs, vu - vs)
+    ft = kt * (t0 + zr - zu) + ct * (zrd - vu)
+    if p.tyre_liftoff and ft < 0.0:
+        ft = 0.0
+    return np.array([vs, vu, (fs - fs0) / ms, (ft - kt * t0 - (fs - fs0)) / mu])
+
+
+def _matrices(ms, mu, k, c, kt, ct):
+    A = np.array([[0.0, 0.0, 1.0, 0.0],
+                  [0.0, 0.0, 0.0, 1.0],
+                  [-k / ms, k / ms, -c / ms, c / ms],
+                  [k / mu, -(k + kt) / mu, c / mu, -(c + ct) / mu]])
+    B = np.array([[0.0, 0.0], [0.0, 0.0], [0.0, 0.0], [kt / mu, ct / mu]])
+    C = np.vstack([np.eye(4)[:2], A[2:], [[-1.0, 1.0, 0.0, 0.0]], [[0.0, -kt, 0.0, -ct]]])
+    D = np.vstack([np.zeros((2, 2)), B[2:], [[0.0, 0.0]], [[kt, ct]]])
+    return A, B, C, D
+
+
+def state_space(p: QuarterCarParams) -> StateSpace:
+    """State-space form of the linear quarter car (eq. 1, 3) about static equilibrium.
+
+    Inputs (z_r [m], zd_r [m/s]); outputs z_s, z_u [m], a_s, a_u [m/s^2], travel [m] (dynamic part,
+    z_u - z_s), F_tyre [N] (dynamic part). Valid while the stops are not engaged and the tyre is in
+    contact. Raises ValueError for a nonlinear spring or damper.
+    """
+    if not p.is_linear:
+        raise ValueError("state_space needs a linear spring and damper with symmetric scale factors")
+    k = p.leg.spring.slope(p.leg.design_deflection + p.static_travel)
+    c = p.leg.damper.slope(0.0)
+    return StateSpace(*_matrices(p.sprung_mass, p.unsprung_mass, k, c, p.tyre_stiffness, p.tyre_damping),
+                      states=STATE, inputs=INPUTS, outputs=OUTPUTS)
+
+
+def natural_frequencies(p: QuarterCarParams) -> tuple[float, float]:
+    """Undamped body and wheel-hop frequencies [Hz] from the linearised stiffnesses (eigenvalues of the
+    undamped system)."""
+    k = p.leg.elastic_slope(p.static_travel)
+    A, *_ = _matrices(p.sprung_mass, p.unsprung_mass, k, 0.0, p.tyre_stiffness, 0.0)
+    w = np.sort(np.abs(np.linalg.eigvals(A).imag))[::2]
+    return float(w[0] / (2 * np.pi)), float(w[1] / (2 * np.pi))
+
+
+def max_stable_dt(p: QuarterCarParams) -> float:
+    """Largest time step [s] for which RK4 is stable with margin, using the stiffest elastic slope over
+    the stop range and the largest damper slope over +-3 m/s (a conservative linearisation)."""
+    leg = p.leg
+    travel = np.linspace(-leg.rebound_stop.clearance - 0.05, leg.bump_stop.clearance + 0.05, 121)
+    k = max(leg.elastic_slope(s) for s in travel)
+    c = max(leg.damper.slope(v) for v in np.linspace(-3.0, 3.0, 121))
+    A, *_ = _matrices(p.sprung_mass, p.unsprung_mass, k, c, p.tyre_stiffness, p.tyre_damping)
+    return RK4_STABILITY_LIMIT / float(np.max(np.abs(np.linalg.eigvals(A))))
+
+
+# ------------------------------------------------------------------------------------------------------
+# Simulation
+
+def _response(p: QuarterCarParams, road: TrackInput, out: np.ndarray) -> TimeResponse:
+    s0 = p.static_travel
+    zs, zu, vs, vu, a_s, a_u, fs, ft = out.T
+    sig = {"z_r": road.z_out.copy(), "zd_r": road.zd_out.copy(), "z_s": zs, "z_u": zu, "v_s": vs, "v_u": vu,
+           "a_s": a_s, "a_u": a_u, "travel": s0 + zu - zs, "travel_velocity": vu - vs, "F_susp": fs,
+           "F_tyre": ft, "in_contact": (ft > 0.0).astype(float)}
+    return TimeResponse(road.t, sig, dict(UNITS), {"model": "quarter_car", "static_travel": s0,
+                                                    "static_tyre_force": p.tyre_stiffness * p.static_tyre_deflection})
+
+
+def _linear_outputs(p: QuarterCarParams, road: TrackInput) -> np.ndarray | None:
+    """Linear fast path: states from the RK4-equivalent recurrence, outputs in numpy. Returns None when
+    the run left the linear regime (a stop engaged or the tyre lifted off), so the caller falls back to
+    the nonlinear kernel."""
+    ss = state_space(p)
+    U = np.column_stack([road.z, road.zd])
+    X = integrate_linear(ss, U, road.dt, "quarter car")
+    zs, zu, vs, vu = X.T
+    travel = p.static_travel + zu - zs
+    leg = p.leg
+    if np.any(travel > leg.bump_stop.clearance) or np.any(travel < -leg.rebound_stop.clearance):
+        return None
+    u0 = U[::2]
+    acc = X @ ss.A[2:].T + u0 @ ss.B[2:].T
+    k = leg.spring.slope(leg.design_deflection + p.static_travel)
+    c = leg.damper.slope(0.0)
+    fs = p.sprung_mass * p.gravity + k * (zu - zs) + c * (vu - vs)
+    ft = (p.tyre_stiffness * (p.static_tyre_deflection + u0[:, 0] - zu)
+          + p.tyre_damping * (u0[:, 1] - vu))
+    if p.tyre_liftoff and np.any(ft < 0.0):
+        return None
+    return np.column_stack([X, acc, fs, ft])
+
+
+def simulate(p: QuarterCarParams, road: TrackInput, x0=None) -> TimeResponse:
+    """Simulate the quarter car over a road input with RK4 at step ``road.dt``.
+
+    Linear designs run as the equivalent linear recurrence (same numbers, about 4x faster) while the
+    stops stay clear and the tyre in contact; otherwise, and for nonlinear designs, the compiled RK4
+    kernel runs. Returns a :class:`TimeResponse` with z_r, z_s, z_u [m] (from static equilibrium), v_s,
+    v_u [m/s], a_s, a_u [m/s^2], travel [m] (from the design ride height), travel_velocity [m/s], F_susp,
+    F_tyre [N] (total, including the static load) and in_contact. Raises :class:`SimulationError` if
+    the run diverges and ValueError if ``road.dt`` is too large for a stable integration.
+    """
+    if x0 is None and p.is_linear:
+        out = _linear_outputs(p, road)
+        if out is not None:
+            return _response(p, road, out)
+    check_dt(road.dt, p.max_stable_dt, "quarter car")
+    leg, qp = p.packed()
+    x0 = np.zeros(4) if x0 is None else np.asarray(x0, dtype=float)
+    out = np.empty((road.n_steps + 1, 8))
+    bad = kernels.quarter_car_rk4(leg, qp, road.dt, road.z, road.zd, x0, out)
+    if bad >= 0:
+        raise SimulationError(f"quarter car simulation diverged at t = {bad * road.dt:.4f} s "
+                              "(non-finite state); check the characteristic and the road")
+    return _response(p, road, out)
+
+
+def simulate_rk4(p: QuarterCarParams, road: TrackInput) -> TimeResponse:
+    """Always the compiled nonlinear RK4 kernel (used to check the linear fast path)."""
+    check_dt(road.dt, p.max_stable_dt, "quarter car")
+    leg, qp = p.packed()
+    out = np.empty((road.n_steps + 1, 8))
+    bad = kernels.quarter_car_rk4(leg, qp, road.dt, road.z, road.zd, np.zeros(4), out)
+    if bad >= 0:
+        raise SimulationError(f"quarter car simulation diverged at t = {bad * road.dt:.4f} s")
+    return _response(p, road, out)
+
+
+def simulate_batch(designs: list[QuarterCarParams], road: TrackInput) -> list[TimeResponse | SimulationError]:
+    """Simulate many designs on one road, nonlinear ones in parallel (numba prange over the designs).
+    A diverged design gives a :class:`SimulationError` in its place rather than stopping the batch."""
+    res: list = [None] * len(designs)
+    rk4 = []
+    for i, d in enumerate(designs):
+        if d.is_linear:
+            try:
+                out = _linear_outputs(d, road)
+            except SimulationError as e:
+                res[i] = e
+                continue
+            if out is not None:
+                res[i] = _response(d, road, out)
+                continue
+        check_dt(road.dt, d.max_stable_dt, "quarter car")
+        rk4.append(i)
+    if rk4:
+        packs = [designs[i].packed() for i in rk4]
+        width = max(lp.size for lp, _ in packs)
+        legs = np.zeros((len(rk4), width))
+        for j, (lp, _) in enumerate(packs):
+            legs[j, :lp.size] = lp
+        qps = np.array([qp for _, qp in packs])
+        outs = np.empty((len(rk4), road.n_steps + 1, 8))
+        status = np.empty(len(rk4), dtype=np.int64)
+        kernels.quarter_car_batch(legs, qps, road.dt, road.z, road.zd, np.zeros(4), outs, status)
+        for j, i in enumerate(rk4):
+            if status[j] >= 0:
+                res[i] = SimulationError(f"quarter car simulation diverged at t = {status[j] * road.dt:.4f} s")
+            else:
+                res[i] = _response(designs[i], road, outs[j])
+    return res
+
+
+def simulate_reference(p: QuarterCarParams, road: TrackInput, rtol: float = 1e-9, atol: float = 1e-12,
+                       method: str = "RK45") -> TimeResponse:
+    """Same model integrated with ``scipy.integrate.solve_ivp`` and the plain ``rhs`` (reference and
+    benchmark baseline). The road between half-step samples is interpolated with cubic Hermite splines
+    from (z, zd), and the integrator may not step over a sample (max_step = dt/2)."""
+    from scipy.integrate import solve_ivp
+    from scipy.interpolate import CubicHermiteSpline
+
+    th = np.arange(road.z.size) * (0.5 * road.dt)
+    zr = CubicHermiteSpline(th, road.z, road.zd)
+    zrd = zr.derivative()
+
+    def f(t, x):
+        return rhs(t, x, (float(zr(t)), float(zrd(t))), p)
+
+    sol = solve_ivp(f, (0.0, road.t[-1]), np.zeros(4), method=method, t_eval=road.t, rtol=rtol, atol=atol,
+                    max_step=0.5 * road.dt)
+    if not sol.success:
+        raise SimulationError(f"solve_ivp failed: {sol.message}")
+    out = np.empty((road.t.size, 8))
+    s0, t0 = p.static_travel, p.static_tyre_deflection
+    for k, (t, x) in enumerate(zip(road.t, sol.y.T)):
+        zs, zu, vs, vu = x
+        d = rhs(t, x, (road.z_out[k], road.zd_out[k]), p)
+        fs = p.leg.force(s0 + zu - zs, vu - vs)
+        ft = p.tyre_stiffness * (t0 + road.z_out[k] - zu) + p.tyre_damping * (road.zd_out[k] - vu)
+        if p.tyre_liftoff:
+            ft = max(ft, 0.0)
+        out[k] = (zs, zu, vs, vu, d[2], d[3], fs, ft)
+    return _response(p, road, out)

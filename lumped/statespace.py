@@ -1,0 +1,105 @@
+"""State-space form of the linear lumped models and its fast RK4-equivalent integration."""
+
+from __future__ import annotations
+
+from dataclasses import dataclass
+
+import numpy as np
+
+from . import kernels
+from .errors import SimulationError
+
+# RK4's stability boundary is |lambda dt| ~ 2.78 (real axis) / 2.83 (imaginary axis); keep a margin.
+RK4_STABILITY_LIMIT = 2.5
+
+
+@dataclass(frozen=True, eq=False)
+class StateSpace:
+    """x' = A x + B u, y = C x + D u with named states, inputs and outputs (SI units)."""
+
+    A: np.ndarray
+    B: np.ndarray
+    C: np.ndarray
+    D: np.ndarray
+    states: tuple[str, ...]
+    inputs: tuple[str, ...]
+    outputs: tuple[str, ...]
+
+    def output_index(self, name: str) -> int:
+        if name not in self.outputs:
+            raise ValueError(f"unknown output {name!r}; outputs are {', '.join(self.outputs)}")
+        return self.outputs.index(name)
+
+    def input_index(self, name: str) -> int:
+        if name not in self.inputs:
+            raise ValueError(f"unknown input {name!r}; inputs are {', '.join(self.inputs)}")
+        return self.inputs.index(name)
+
+    def frequency_response(self, f, input_name: str | dict, output_name: str) -> np.ndarray:
+        """Complex response at frequencies f [Hz] from an input to an output.
+
+        ``input_name`` may be a dict {input: weight}, which gives the response to a combination of inputs
+        driven together (e.g. a road height and its rate, {"z_r": 1, "zd_r": 1j*w} is built for you by
+        :meth:`road_response`).
+        """
+        f = np.asarray(f, dtype=float)
+        weights = {input_name: 1.0} if isinstance(input_name, str) else dict(input_name)
+        o = self.output_index(output_name)
+        n = self.A.shape[0]
+        out = np.empty(f.shape, dtype=complex)
+        for k, fk in enumerate(f.ravel()):
+            s = 2j * np.pi * fk
+            u = np.zeros(len(self.inputs), dtype=complex)
+            for name, wgt in weights.items():
+                u[self.input_index(name)] = wgt(s) if callable(wgt) else wgt
+            x = np.linalg.solve(s * np.eye(n) - self.A, self.B @ u)
+            out.ravel()[k] = self.C[o] @ x + self.D[o] @ u
+        return out
+
+    def road_response(self, f, output_name: str, heights: dict[str, float], rates: dict[str, str]) -> np.ndarray:
+        """Response to road heights where each height input has a paired rate input (rate = s * height).
+
+        ``heights`` maps height inputs to their amplitude (e.g. {"z_rL": 1, "z_rR": -1}); ``rates`` maps each
+        height input to its rate input name (e.g. {"z_rL": "zd_rL", ...}).
+        """
+        weights: dict = {}
+        for name, amp in heights.items():
+            weights[name] = amp
+            weights[rates[name]] = (lambda a: (lambda s: a * s))(amp)
+        return self.frequency_response(f, weights, output_name)
+
+    @property
+    def eigenvalues(self) -> np.ndarray:
+        return np.linalg.eigvals(self.A)
+
+    def natural_frequencies(self) -> np.ndarray:
+        """Undamped natural frequencies are not defined by A alone; this returns |lambda| / 2pi [Hz] of
+        the eigenvalues with positive imaginary part (damped systems: close to the natural frequencies)."""
+        ev = self.eigenvalues
+        return np.sort(np.abs(ev[ev.imag > 0])) / (2 * np.pi)
+
+
+def rk4_stable_dt(A: np.ndarray) -> float:
+    """Largest RK4 step [s] with margin for x' = A x."""
+    rho = float(np.max(np.abs(np.linalg.eigvals(A))))
+    return RK4_STABILITY_LIMIT / rho
+
+
+def check_dt(dt: float, limit: float, model: str) -> None:
+    if dt > limit:
+        raise ValueError(f"time step {dt * 1e3:.3g} ms is too large for a stable {model} simulation "
+                         f"(RK4 needs dt <= {limit * 1e3:.3g} ms for this design)")
+
+
+def integrate_linear(ss: StateSpace, U: np.ndarray, dt: float, model: str) -> np.ndarray:
+    """States on the output grid for inputs U (2n+1, m) on the half-step grid; the same numbers as the
+    RK4 kernels, computed as a linear recurrence (see :func:`lumped.kernels.rk4_matrices`)."""
+    check_dt(dt, rk4_stable_dt(ss.A), model)
+    P, Q0, Qh, Q1 = kernels.rk4_matrices(ss.A, ss.B, dt)
+    n = (U.shape[0] - 1) // 2
+    X = np.empty((n + 1, ss.A.shape[0]))
+    kernels.linear_recurrence(P, Q0, Qh, Q1, np.ascontiguousarray(U), np.zeros(ss.A.shape[0]), X)
+    if not np.all(np.isfinite(X)):
+        bad = int(np.argmax(~np.all(np.isfinite(X), axis=1)))
+        raise SimulationError(f"{model} simulation diverged at t = {bad * dt:.4f} s (non-finite state)")
+    return X
