@@ -241,6 +241,13 @@ class ExpBranch:
     def coefficient(self, v: float) -> float:
         return self.A * math.exp(-self.k * v) + self.B * math.exp(self.q * v)
 
+    def canonical(self) -> ExpBranch:
+        """The two terms are interchangeable (A e^(-k v) = B' e^(q' v) with B' = A, q' = -k); order them so
+        that k >= -q, which makes fitted coefficients comparable."""
+        if self.k >= -self.q:
+            return self
+        return ExpBranch(A=self.B, k=-self.q, B=self.A, q=-self.k)
+
     def force(self, v: float) -> float:
         return self.coefficient(v) * v
 
@@ -365,7 +372,7 @@ def _fit_branch(v: np.ndarray, f: np.ndarray) -> ExpBranch:
     a, k, b, q = best.x
     # back to physical units: coefficient in N s/m, exponents in s/m
     c = fscale / vscale
-    return ExpBranch(A=float(a * c), k=float(k / vscale), B=float(b * c), q=float(q / vscale))
+    return ExpBranch(A=float(a * c), k=float(k / vscale), B=float(b * c), q=float(q / vscale)).canonical()
 
 
 def fit_exp_damper(velocity, force, max_relative_rms: float = 0.02,

@@ -1,0 +1,149 @@
+"""Characteristics: force laws, eq. 25 scaling, the eq. 26 fit, and the compiled evaluation."""
+
+import numpy as np
+import pytest
+from scipy.interpolate import PchipInterpolator
+
+from lumped import kernels
+from lumped.characteristics import (
+    AntiRollBar,
+    BumpStop,
+    ExpBranch,
+    ExpDamper,
+    Linear,
+    ReboundStop,
+    SuspensionLeg,
+    Table,
+    ZeroCharacteristic,
+    fit_exp_damper,
+)
+from lumped.errors import FitError
+
+
+def test_linear_and_scaling():
+    k = Linear(20000.0)
+    assert k.force(0.01) == pytest.approx(200.0)
+    s = k.with_scale(1.5)
+    assert s.force(0.01) == pytest.approx(300.0) and s.force(-0.01) == pytest.approx(-300.0)
+    a = k.with_scale(1.5, 0.5)
+    assert a.force(0.01) == pytest.approx(300.0) and a.force(-0.01) == pytest.approx(-100.0)
+    assert not a.is_linear and s.is_linear
+    # scale factors are absolute, relative to the base shape (eq. 25)
+    assert s.with_scale(0.9).force(0.01) == pytest.approx(180.0)
+    with pytest.raises(ValueError, match="positive"):
+        k.with_scale(0.0)
+    with pytest.raises(ValueError, match="positive"):
+        k.with_scale(float("nan"))
+
+
+def test_table_is_monotone_pchip_with_linear_extrapolation():
+    x = np.array([0.0, 0.05, 0.1, 0.2, 0.3])
+    f = np.array([0.0, 900.0, 2000.0, 5000.0, 9000.0])
+    t = Table(tuple(x), tuple(f))
+    xs = np.linspace(0.0, 0.3, 301)
+    np.testing.assert_allclose(t.force_array(xs), PchipInterpolator(x, f)(xs), rtol=1e-12, atol=1e-9)
+    d_end = PchipInterpolator(x, f).derivative()(0.3)
+    assert t.force(0.4) == pytest.approx(9000.0 + d_end * 0.1)
+    assert np.all(np.diff(t.force_array(np.linspace(-0.1, 0.5, 601))) >= 0.0)
+    # slope is the derivative of force
+    h = 1e-7
+    for xi in (0.02, 0.12, 0.27):
+        assert t.slope(xi) == pytest.approx((t.force(xi + h) - t.force(xi - h)) / (2 * h), rel=1e-5)
+
+
+@pytest.mark.parametrize("x, f, msg", [
+    ((0.0, 0.1, 0.1), (0.0, 1.0, 2.0), "strictly increasing"),
+    ((0.0, 0.1, 0.2), (0.0, 2.0, 1.0), "monotone"),
+    ((0.0, 0.1), (0.0, float("nan")), "NaN"),
+    ((0.0,), (0.0,), "at least 2"),
+])
+def test_bad_tables(x, f, msg):
+    with pytest.raises(ValueError, match=msg):
+        Table(x, f)
+
+
+def test_asymmetric_scaling_needs_zero_force_at_origin():
+    t = Table((0.1, 0.2), (1500.0, 2000.0))  # extrapolates to F(0) = 1000 N
+    with pytest.raises(ValueError, match="F\\(0\\) = 0"):
+        t.with_scale(1.2, 0.8)
+
+
+def _synthetic_damper():
+    comp = ExpBranch(A=1100.0, k=0.6, B=1300.0, q=-5.0)
+    ext = ExpBranch(A=2700.0, k=-5.0, B=2300.0, q=0.45)
+    return ExpDamper(comp, ext, v_min=-1.5, v_max=1.5)
+
+
+def test_fit_recovers_known_coefficients():
+    true = _synthetic_damper()
+    v = np.concatenate([np.linspace(-1.5, -0.02, 25), [0.0], np.linspace(0.02, 1.5, 25)])
+    f = np.array([true.force(x) for x in v])
+    fit = fit_exp_damper(v, f)
+    assert fit.fit.relative_rms < 1e-6
+    for got, want in ((fit.compression, true.compression), (fit.extension, true.extension)):
+        want = want.canonical()  # the two exponential terms are interchangeable
+        for name in ("A", "k", "B", "q"):
+            assert getattr(got, name) == pytest.approx(getattr(want, name), rel=1e-3), name
+
+
+def test_fit_rejects_a_bad_fit():
+    v = np.array([-1.0, -0.5, -0.3, -0.1, 0.0, 0.1, 0.3, 0.5, 1.0])
+    f = np.array([-1000.0, -990.0, -10.0, -5.0, 0.0, 5.0, 10.0, 990.0, 1000.0])  # a staircase
+    with pytest.raises(FitError, match="residual|monotone"):
+        fit_exp_damper(v, f)
+    with pytest.raises(FitError, match="at least 4"):
+        fit_exp_damper(v[2:7], f[2:7])
+
+
+def test_exp_damper_extrapolates_linearly_beyond_data():
+    d = _synthetic_damper()
+    s = d.slope(1.5)
+    assert d.force(2.5) == pytest.approx(d.force(1.5) + s * 1.0)
+    assert d.force(-2.5) == pytest.approx(d.force(-1.5) + d.slope(-1.5) * (-1.0))
+
+
+def _all_characteristics(vehicle):
+    yield Linear(31000.0)
+    yield Linear(2000.0).with_scale(1.3, 0.7)
+    yield ZeroCharacteristic()
+    yield vehicle.rear.spring_nonlinear
+    yield vehicle.rear.spring_nonlinear.with_scale(1.4, 0.6)
+    yield vehicle.front.damper_nonlinear
+    yield vehicle.front.damper_nonlinear.with_scale(0.8, 1.25)
+    yield vehicle.rear.bump_stop.shape
+
+
+def test_compiled_evaluation_matches_python(vehicle):
+    rng = np.random.default_rng(1)
+    for c in _all_characteristics(vehicle):
+        x = np.concatenate([rng.uniform(-0.4, 0.4, 500), rng.uniform(-3.0, 3.0, 500), [0.0, -0.0]])
+        want = np.array([c.force(float(xi)) for xi in x])
+        got = kernels.packed_force_array(c.pack(), x)
+        np.testing.assert_allclose(got, want, rtol=1e-12, atol=1e-9)
+
+
+def test_leg_compiled_matches_python(vehicle):
+    rng = np.random.default_rng(2)
+    for leg in (vehicle.front_leg("nonlinear", "nonlinear").with_scales(1.2, (0.9, 1.1)),
+                vehicle.rear_leg("nonlinear", "nonlinear"), vehicle.rear_leg()):
+        s = rng.uniform(-0.15, 0.15, 2000)  # reaches both stops
+        w = rng.uniform(-2.0, 2.0, 2000)
+        want = np.array([leg.force(a, b) for a, b in zip(s, w)])
+        np.testing.assert_allclose(kernels.leg_force_array(leg.pack(), s, w), want, rtol=1e-12, atol=1e-8)
+
+
+def test_stops_and_bar():
+    shape = Linear(1e5)
+    b = BumpStop(0.05, shape)
+    r = ReboundStop(0.08, shape)
+    assert b.force(0.04) == 0.0 and b.force(0.06) == pytest.approx(1000.0)
+    assert r.force(-0.07) == 0.0 and r.force(-0.09) == pytest.approx(-1000.0)
+    bar = AntiRollBar(9000.0, 1.1)
+    # moment of the force pair about the centre equals K * relative roll
+    phi = 0.01
+    d = 1.1 * phi
+    assert bar.force(d) * 1.1 == pytest.approx(9000.0 * phi)
+    leg = SuspensionLeg(Linear(30000.0), Linear(2000.0), b, r, design_deflection=0.1)
+    assert leg.force(0.06, 0.1) == pytest.approx(30000.0 * 0.16 + 1000.0 + 200.0)
+    with pytest.raises(ValueError, match="clearance"):
+        BumpStop(-0.01, shape)

@@ -1,0 +1,131 @@
+"""The vehicle description: strict loading, provenance, derived quantities, bad input."""
+
+import math
+import re
+import shutil
+from pathlib import Path
+
+import pytest
+
+from lumped.errors import DataFileError
+from lumped.vehicle import GRAVITY, load_vehicle
+
+DATA = Path(__file__).resolve().parents[1] / "lumped" / "data"
+
+
+def test_public_figures_and_provenance(vehicle):
+    g = vehicle.geometry
+    assert g.wheelbase == 2.664 and g.overall_width == 1.795
+    assert vehicle.tyre.size == "205/65R15"
+    # 205/65R15: rim 15 in, sidewall 0.65 * 205 mm
+    assert vehicle.tyre.unloaded_radius == pytest.approx(15 * 0.0254 / 2 + 0.65 * 0.205, abs=1e-4)
+    # every number has a source that says public / derived / estimate
+    assert len(vehicle.provenance) > 40
+    for key, src in vehicle.provenance.items():
+        assert re.match(r"^(public|derived|estimate|normalisation)", src), (key, src)
+    assert vehicle.provenance["geometry.wheelbase"].startswith("public")
+    assert vehicle.provenance["mass.front_axle_load"].startswith("estimate")
+
+
+def test_derived_masses_and_loads(vehicle):
+    m = vehicle.mass
+    assert m.total == pytest.approx(m.front_axle_load + m.rear_axle_load)
+    assert m.sprung == pytest.approx(m.total - 2 * m.unsprung_front_corner - m.unsprung_rear_axle)
+    assert vehicle.front_spring_design_load == pytest.approx(m.sprung_front_corner * GRAVITY)
+    # the CG of the sprung mass sits where the axle loads put it
+    a = vehicle.sprung_cg_to_front_axle
+    assert m.sprung_rear * vehicle.geometry.wheelbase == pytest.approx(m.sprung * a)
+
+
+@pytest.mark.parametrize("variant", ["linear", "nonlinear"])
+def test_legs_carry_design_load_at_design_height(vehicle, variant):
+    for leg, load in ((vehicle.front_leg(variant, variant), vehicle.front_spring_design_load),
+                      (vehicle.rear_leg(variant, variant), vehicle.rear_spring_design_load)):
+        assert leg.elastic_force(0.0) == pytest.approx(load, rel=1e-10)
+        assert leg.static_travel(load) == pytest.approx(0.0, abs=1e-9)
+
+
+def test_damper_fits_are_reported_and_good(vehicle):
+    for axle in (vehicle.front, vehicle.rear):
+        fit = axle.damper_nonlinear.fit
+        assert fit is not None and fit.relative_rms < 0.01 and fit.n_points >= 10
+
+
+def _copy_data(tmp_path):
+    dst = tmp_path / "data"
+    shutil.copytree(DATA, dst)
+    return dst / "transit_connect.toml"
+
+
+def _edit(path, old, new):
+    text = path.read_text()
+    assert old in text, old
+    path.write_text(text.replace(old, new, 1))
+
+
+@pytest.mark.parametrize("old, new, message", [
+    ('wheelbase = { value = 2.664,', 'wheelbase_typo = { value = 2.664,', "unknown key"),
+    ('[steering]\n', '[steering]\ncolour = "red"\n', "unknown key"),
+    ('ratio = { value = 17.0, unit = "-", source = "estimate: overall steering ratio, handwheel to road wheel" }\n',
+     '', "missing key"),
+    ('unsprung_front_corner = { value = 42.0, unit = "kg"', 'unsprung_front_corner = { value = 42.0, unit = "lb"',
+     "unit must be 'kg'"),
+    ('front_axle_load = { value = 900.0,', 'front_axle_load = { value = -900.0,', "outside the plausible range"),
+    ('front_axle_load = { value = 900.0,', 'front_axle_load = { value = nan,', "must be finite"),
+    ('sprung_cg_height = { value = 0.700,', 'sprung_cg_height = { value = "tall",', "must be a number"),
+    ('source = "public: overall width 1795 mm without mirrors"', 'source = ""', "source must be"),
+    ('type = "exp_fit"\ncurve = "curves/front_damper.csv"', 'type = "cubic"\ncurve = "curves/front_damper.csv"',
+     "unknown characteristic type"),
+    ('curve = "curves/rear_leaf_spring.csv"', 'curve = "curves/missing.csv"', "not found"),
+])
+def test_bad_vehicle_files_name_the_cause(tmp_path, old, new, message):
+    path = _copy_data(tmp_path)
+    _edit(path, old, new)
+    with pytest.raises(DataFileError, match=message):
+        load_vehicle(path)
+
+
+def test_non_monotone_spring_table_is_rejected(tmp_path):
+    path = _copy_data(tmp_path)
+    curve = path.parent / "curves" / "rear_leaf_spring.csv"
+    _edit(curve, "1.1,1.1165", "1.1,0.9")
+    with pytest.raises(DataFileError, match="monotone"):
+        load_vehicle(path)
+
+
+def test_nan_in_curve_is_rejected(tmp_path):
+    path = _copy_data(tmp_path)
+    _edit(path.parent / "curves" / "front_damper.csv", "0.5,0.31", "0.5,nan")
+    with pytest.raises(DataFileError, match="NaN"):
+        load_vehicle(path)
+
+
+def test_bad_damper_curve_is_a_fit_error(tmp_path):
+    # a damper curve that the eq. 26 form cannot follow (a step) must fail loudly
+    path = _copy_data(tmp_path)
+    curve = path.parent / "curves" / "front_damper.csv"
+    text = curve.read_text()
+    for a, b in (("0.05,0.07", "0.05,0.4"), ("0.1,0.12", "0.1,0.4"), ("0.2,0.19", "0.2,0.4"),
+                 ("0.3,0.24", "0.3,0.4")):
+        text = text.replace(a, b)
+    text = text.replace("0.5,0.31", "0.5,0.41").replace("0.75,0.37", "0.75,2.0").replace("1,0.42", "1,2.1")
+    curve.write_text(text)
+    with pytest.raises(DataFileError, match="residual|monotone"):
+        load_vehicle(path)
+
+
+def test_missing_file():
+    with pytest.raises(DataFileError, match="not found"):
+        load_vehicle("/nonexistent/vehicle.toml")
+
+
+def test_numbers_are_not_retyped_in_the_code():
+    # the shipped vehicle's characteristic numbers appear only in the data file
+    root = Path(__file__).resolve().parents[1]
+    numbers = {"27000", "31000", "2100.0", "240000", "2.664", "1.795"}
+    for pkg in ("lumped", "fullcar_bullet", "pipeline"):
+        for src in (root / pkg).rglob("*.py"):
+            text = src.read_text()
+            for n in numbers:
+                assert not re.search(rf"(?<![\d.]){re.escape(n)}(?![\d])", text), (src, n)
+    assert math.isfinite(load_vehicle().geometry.wheelbase)
