@@ -949,42 +949,46 @@ _TYPE_OF = {cls: tag for tag, cls in ROAD_TYPES.items()}
 _ROUGH_KEYS = {"seed": int, "length": float, "road_class": str, "track_width": float, "name": str}
 
 
+class _TypeMismatch(ValueError):
+    """A plain-data value of the wrong kind (number/string/list/table) for its key."""
+
+
 def _convert(value, hint, key: str):
     """Check a plain-data value against a field annotation and convert it (strictly)."""
     origin = typing.get_origin(hint)
     if origin in (typing.Union, types.UnionType):
-        args = typing.get_args(hint)
-        if value is None and type(None) in args:
+        # a Generator seed cannot come from plain data, so it is not offered as an alternative
+        args = [a for a in typing.get_args(hint) if a is not type(None) and a is not np.random.Generator]
+        if value is None and len(args) < len(typing.get_args(hint)):
             return None
-        errors = []
+        mismatches = []
         for arg in args:
-            if arg is type(None):
-                continue
             try:
                 return _convert(value, arg, key)
-            except ValueError as exc:
-                errors.append(str(exc))
-        raise ValueError(errors[0] if len(errors) == 1 else f"key {key!r}: bad value {value!r}")
+            except _TypeMismatch as exc:
+                mismatches.append(str(exc))
+            # any other ValueError: the kind matched but the content is wrong; report it as it is
+        raise _TypeMismatch(" or ".join(mismatches))
     if hint is float:
         if isinstance(value, bool) or not isinstance(value, (int, float)):
-            raise ValueError(f"key {key!r} must be a number, got {value!r}")
+            raise _TypeMismatch(f"key {key!r} must be a number, got {value!r}")
         return float(value)
     if hint is int:
         if isinstance(value, bool) or not isinstance(value, int):
-            raise ValueError(f"key {key!r} must be an integer, got {value!r}")
+            raise _TypeMismatch(f"key {key!r} must be an integer, got {value!r}")
         return value
     if hint is str:
         if not isinstance(value, str):
-            raise ValueError(f"key {key!r} must be a string, got {value!r}")
+            raise _TypeMismatch(f"key {key!r} must be a string, got {value!r}")
         return value
     if origin is tuple:
-        if isinstance(value, (str, bytes)) or not isinstance(value, Sequence):
-            raise ValueError(f"key {key!r} must be a list, got {value!r}")
-        (item,) = typing.get_args(hint)[:1]
+        if isinstance(value, (str, bytes, Mapping)) or not isinstance(value, Sequence):
+            raise _TypeMismatch(f"key {key!r} must be a list, got {value!r}")
+        item = typing.get_args(hint)[0]
         return tuple(_convert(v, item, f"{key}[{i}]") for i, v in enumerate(value))
     if hint is CoherenceModel:
         if not isinstance(value, Mapping):
-            raise ValueError(f"key {key!r} must be a table {{omega_p, p, a}}, got {value!r}")
+            raise _TypeMismatch(f"key {key!r} must be a table {{omega_p, p, a}}, got {value!r}")
         allowed = {"omega_p": float, "p": float, "a": float}
         unknown = set(value) - set(allowed)
         if unknown:
@@ -994,8 +998,8 @@ def _convert(value, hint, key: str):
             raise ValueError(f"missing key(s) {sorted(missing)} in {key!r}")
         return CoherenceModel(**{k: _convert(v, allowed[k], f"{key}.{k}") for k, v in value.items()})
     if hint is np.random.Generator:
-        raise ValueError(f"key {key!r}: a Generator cannot come from plain data")
-    raise ValueError(f"key {key!r}: unsupported value {value!r}")
+        raise _TypeMismatch(f"key {key!r} cannot be a numpy Generator in plain data")
+    raise _TypeMismatch(f"key {key!r}: unsupported value {value!r}")
 
 
 def road_from_dict(d: Mapping, *, context: Mapping | None = None):
