@@ -247,7 +247,7 @@ def log_spaced_lines(f_min: float, f_max: float, period: float, n_lines: int) ->
     return k / period
 
 
-def multisine(f_lines, fs: float, duration: float, amplitudes=1.0, phases: str = "schroeder",
+def multisine(f_lines, fs: float, duration: float, *, amplitudes=1.0, phases: str = "schroeder",
               seed: int | None = None) -> np.ndarray:
     """Multisine u(t_k) = sum_i A_i cos(2 pi f_i t_k + phi_i) at t_k = k / fs, k < round(duration fs).
 

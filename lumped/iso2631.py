@@ -11,8 +11,8 @@ ISO 8041-1:2017 Formulae (1)-(5)), with p = j*2*pi*f and w_i = 2*pi*f_i:
 * upward step              H_s = (w5/w6)^2 * (1 + p/(Q5*w5) + (p/w5)^2) / (1 + p/(Q6*w6) + (p/w6)^2)
 
 times the gain K (1 for all ISO 2631-1 weightings). Parameters are in :data:`WEIGHTINGS`
-(ISO 2631-1 Table A.2; sources in ../shared/notes/standards.md A.2). :func:`weighting_response` evaluates
-this analog definition exactly.
+(ISO 2631-1 Annex A; sources and cross-checks in ../shared/notes/standards.md A.2).
+:func:`weighting_response` evaluates this analog definition exactly.
 
 Discretisation (:func:`design_weighting`)
 -----------------------------------------
@@ -50,7 +50,7 @@ settles in about 3 s): cut them with ``t_cut`` or :func:`lumped.signals.cut_tran
 Evaluation quantities
 ---------------------
 weighted r.m.s. (ISO 2631-1 eq. 1), running r.m.s. (eq. 2 linear, eq. 3 exponential), MTVV (eq. 4),
-VDV (eq. 5), crest factor (clause 6.2.1), vibration total value (eq. 10) with the multiplying factors
+VDV (eq. 5), crest factor (clause 6.2), vibration total value (eq. 10) with the multiplying factors
 of clauses 7.2.3 (health) and 8.2 (comfort), the comfort reaction scale (Annex C.2.3) and the
 clause 6.3.3 ratios that say when the basic r.m.s. method is not enough.
 """
@@ -112,7 +112,7 @@ class WeightingParameters:
     gain: float = 1.0
 
 
-# ISO 2631-1:1997 Table A.2 (Wk, Wd, Wf, Wc, We, Wj); Wb from ISO 2631-4 / BS 6841 (K = 1.024, ISO 8041
+# ISO 2631-1:1997 Annex A (Wk, Wd, Wf, Wc, We, Wj); Wb from ISO 2631-4 / BS 6841 (K = 1.024, ISO 8041
 # normalisation); Wm from ISO 2631-2:2003. Cross-checked in four public implementations (standards.md A.2).
 WEIGHTINGS: dict[str, WeightingParameters] = {
     p.kind: p
@@ -245,7 +245,7 @@ def _matched(sec: _Section, fs: float) -> np.ndarray:
 
     Poles: z = exp(s_p / fs). With phi = sin^2(omega/2), the squared magnitude of a numerator
     b0 + b1 z^-1 + b2 z^-2 is the quadratic c0 + c1 phi + c2 phi^2, where c0 = (b0+b1+b2)^2,
-    c0 + c1 + c2 = (b0-b1+b2)^2 and c2 = 16 b0 b2 (Vicanek 2016, eqs. 2-4). The three target magnitudes
+    c0 + c1 + c2 = (b0-b1+b2)^2 and c2 = 16 b0 b2 (as in Vicanek 2016). The three target magnitudes
     fix c0, c1, c2; the numerator is their minimum-phase factorisation.
     """
     poles = np.roots(sec.a)
@@ -376,13 +376,13 @@ def _cut(a_w: np.ndarray, fs: float, t_cut: float) -> np.ndarray:
     return a_w[..., first:]
 
 
-def weighted_rms(a, fs: float, kind: str, *, t_cut: float = 0.0, method: str = "matched") -> float:
+def weighted_rms(a, fs: float, kind: str, *, t_cut: float = 0.0, method: str = "matched"):
     """Frequency-weighted r.m.s. a_w (ISO 2631-1 eq. 1) of an unweighted signal.
 
     Parameters
     ----------
-    a : array-like, 1-D
-        Unweighted acceleration [m/s^2] (rad/s^2 for We), sampled at ``fs``.
+    a : array-like
+        Unweighted acceleration [m/s^2] (rad/s^2 for We), sampled at ``fs``, time along the last axis.
     fs : float
         Sampling rate [Hz].
     kind : str
@@ -394,12 +394,13 @@ def weighted_rms(a, fs: float, kind: str, *, t_cut: float = 0.0, method: str = "
 
     Returns
     -------
-    float
+    float (1-D input) or numpy.ndarray (one value per channel)
         a_w in the unit of ``a``.
     """
     x = as_signal(a, "a")
     a_w = _cut(apply_weighting(x, fs, kind, method=method), float(fs), t_cut)
-    return float(np.sqrt(np.mean(a_w * a_w, axis=-1)))
+    value = np.sqrt(np.mean(a_w * a_w, axis=-1))
+    return float(value) if value.ndim == 0 else value
 
 
 def _check_tau(tau: float) -> float:
@@ -417,7 +418,7 @@ def _check_rate(fs: float) -> float:
 
 
 def running_rms(a_w, fs: float, tau: float = 1.0, method: str = "linear") -> np.ndarray:
-    """Running r.m.s. a_w(t0) of an already weighted signal (ISO 2631-1 clause 6.3.1).
+    """Running r.m.s. a_w(t0) of an already weighted signal (ISO 2631-1 clause 6.3, eqs. 2 and 3).
 
     * "linear" (eq. 2): a_w(t0) = [ (1/tau) * integral_{t0-tau}^{t0} a_w(t)^2 dt ]^(1/2)
     * "exponential" (eq. 3): a_w(t0) = [ (1/tau) * integral_{-inf}^{t0} a_w(t)^2 exp((t-t0)/tau) dt ]^(1/2)
@@ -489,7 +490,7 @@ def msdv(a_w, fs: float) -> float:
 
 
 def crest_factor(a_w) -> float:
-    """Crest factor (ISO 2631-1 clause 6.2.1): max |a_w| / r.m.s. of the weighted signal [-]."""
+    """Crest factor (ISO 2631-1 clause 6.2): max |a_w| / r.m.s. of the weighted signal [-]."""
     x = as_signal(a_w, "a_w")
     r = float(np.sqrt(np.mean(x * x)))
     if r == 0.0:
@@ -583,7 +584,7 @@ def comfort_reaction(a_v: float) -> str:
     return reaction
 
 
-# ISO 2631-1 clause 6.2.1 / 6.3.3 limits
+# ISO 2631-1 clause 6.2 (crest factor) / 6.3.3 (ratios) limits
 CREST_FACTOR_LIMIT = 9.0
 MTVV_RATIO_LIMIT = 1.5
 VDV_RATIO_LIMIT = 1.75
@@ -649,7 +650,7 @@ def evaluate(a, fs: float, kind: str = "Wk", *, t_cut: float = 0.0, tau: float =
     vdv_ratio = v / (aw * duration**0.25)
     reasons = []
     if cf > CREST_FACTOR_LIMIT:
-        reasons.append(f"crest factor {cf:.2f} > {CREST_FACTOR_LIMIT:g} (clause 6.2.1)")
+        reasons.append(f"crest factor {cf:.2f} > {CREST_FACTOR_LIMIT:g} (clause 6.2)")
     if mtvv_ratio > MTVV_RATIO_LIMIT:
         reasons.append(f"MTVV/a_w = {mtvv_ratio:.2f} > {MTVV_RATIO_LIMIT:g} (clause 6.3.3)")
     if vdv_ratio > VDV_RATIO_LIMIT:

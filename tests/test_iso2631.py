@@ -195,6 +195,16 @@ def test_steady_initial_state_removes_offset_transient():
     assert out.shape == a2.shape and np.max(np.abs(out)) < 1e-8
 
 
+def test_weighted_rms_of_several_channels():
+    fs = 1000.0
+    t = np.arange(int(20 * fs)) / fs
+    a = np.vstack([np.sin(2 * np.pi * 4.0 * t), 3.0 * np.sin(2 * np.pi * 4.0 * t)])
+    both = iso.weighted_rms(a, fs, "Wk", t_cut=5.0)
+    assert both.shape == (2,)
+    assert both[1] == pytest.approx(3.0 * both[0], rel=1e-12)
+    assert both[0] == pytest.approx(iso.weighted_rms(a[0], fs, "Wk", t_cut=5.0), rel=1e-12)
+
+
 def test_design_returns_a_private_copy():
     sos = iso.design_weighting("Wk", 1000.0)
     sos[:] = 0.0
