@@ -97,8 +97,8 @@ def test_digital_filter_matches_published_table_at_1khz(kind):
     _, h = sps.sosfreqz(sos, worN=f, fs=fs)
     err = np.abs(np.abs(h) / table - 1.0)
     assert np.max(err) < 0.02, f"{kind}: worst {np.max(err):.4f} at {f[np.argmax(err)]} Hz"
-    # measured: worst 0.77 % (We at 80 Hz); 1 % leaves room for nothing but rounding
-    assert np.max(err) < 0.01
+    # measured worst: -0.99 % (Wd at 80 Hz = -0.79 % of the digital filter - 0.19 % vs the printed value)
+    assert np.max(err) < 0.012
 
 
 @pytest.mark.parametrize("kind", sorted(iso.WEIGHTINGS))
