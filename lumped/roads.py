@@ -16,8 +16,8 @@ the same seed gives a bit-identical road.
 
 ISO 8608 roads (:class:`ISO8608Road`)
 -------------------------------------
-Displacement PSD G_d(n) = G_d(n0) * (n/n0)^-w, n0 = 0.1 cycles/m, w = 2 for the classes A-H (ISO 8608
-clause 5.2; class values in standards.md C.2). The profile is a sum of cosines with random phases,
+Displacement PSD G_d(n) = G_d(n0) * (n/n0)^-w, n0 = 0.1 cycles/m, w = 2 for the classes A-H (ISO 8608;
+class values in standards.md C.2). The profile is a sum of cosines with random phases,
 z(x) = sum_i sqrt(2 G_d(n_i) dn) cos(2 pi n_i x + phi_i), on the lines n_i = i/L (dn = 1/L, L = road
 length) between n_min and n_max (ISO 8608 practice, standards.md C.3).
 
@@ -57,6 +57,7 @@ __all__ = [
     "CLASS_COHERENCE",
     "ISO8608_CLASSES",
     "N0",
+    "ROAD_TYPES",
     "BumpRoad",
     "ChirpRoad",
     "CoherenceModel",

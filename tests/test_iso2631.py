@@ -21,7 +21,7 @@ import pytest
 from scipy import signal as sps
 
 from lumped import iso2631 as iso
-from lumped.signals import cut_transient
+from lumped.signals import cut_transient, sampling_rate
 
 NOMINAL = (0.1, 0.125, 0.16, 0.2, 0.25, 0.315, 0.4, 0.5, 0.63, 0.8, 1.0, 1.25, 1.6, 2.0, 2.5, 3.15, 4.0,
            5.0, 6.3, 8.0, 10.0, 12.5, 16.0, 20.0, 25.0, 31.5, 40.0, 50.0, 63.0, 80.0, 100.0, 125.0, 160.0)
@@ -294,6 +294,11 @@ def test_cut_transient():
         cut_transient(t, 5.0, y)
     with pytest.raises(ValueError, match="samples"):
         cut_transient(t, 0.1, y[:50])
+    assert sampling_rate(t) == pytest.approx(100.0)
+    with pytest.raises(ValueError, match="uniformly"):
+        sampling_rate(np.array([0.0, 0.01, 0.03]))
+    with pytest.raises(ValueError, match="increasing"):
+        sampling_rate(np.array([0.0, 0.01, 0.01]))
 
 
 def test_bad_input():
