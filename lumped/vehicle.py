@@ -60,6 +60,7 @@ _MASS = {
     "sprung_yaw_inertia": ("kg m^2", *_POS),
     "rear_axle_roll_inertia": ("kg m^2", *_POS),
     "wheel_spin_inertia": ("kg m^2", *_POS),
+    "wheel_mass": ("kg", 1.0, 200.0),
 }
 _TYRE = {
     "unloaded_radius": ("m", 0.1, 1.5),
@@ -70,6 +71,36 @@ _TYRE = {
 _STEERING = {
     "ratio": ("-", 1.0, 50.0),
     "max_road_wheel_angle": ("rad", 0.05, 1.2),
+    "ackermann_fraction": ("-", 0.0, 1.5),
+}
+# Magic Formula (MF2002 / Pacejka 2002) coefficients the full car uses, under their .tir names.
+# Ranges are sanity limits; E factors above 1 are limited to 1 where they are used (MF2002 requires E <= 1).
+_MAGIC_FORMULA = {
+    "FNOMIN": ("N", 100.0, 1e5),
+    "PCX1": ("-", 0.1, 5.0), "PDX1": ("-", 0.05, 5.0), "PDX2": ("-", -2.0, 2.0),
+    "PEX1": ("-", -20.0, 20.0), "PEX2": ("-", -20.0, 20.0), "PEX3": ("-", -20.0, 20.0), "PEX4": ("-", -20.0, 20.0),
+    "PKX1": ("-", 0.1, 200.0), "PKX2": ("-", -200.0, 200.0), "PKX3": ("-", -20.0, 20.0),
+    "PCY1": ("-", 0.1, 5.0), "PDY1": ("-", 0.05, 5.0), "PDY2": ("-", -2.0, 2.0),
+    "PEY1": ("-", -20.0, 20.0), "PEY2": ("-", -20.0, 20.0),
+    "PKY1": ("-", -200.0, 200.0), "PKY2": ("-", 0.01, 100.0),
+    "RBX1": ("-", 0.0, 200.0), "RBX2": ("-", -200.0, 200.0), "RCX1": ("-", 0.1, 5.0),
+    "REX1": ("-", -20.0, 20.0), "REX2": ("-", -20.0, 20.0),
+    "RBY1": ("-", 0.0, 200.0), "RBY2": ("-", -200.0, 200.0), "RCY1": ("-", 0.1, 5.0),
+    "REY1": ("-", -20.0, 20.0), "REY2": ("-", -20.0, 20.0),
+    "PTX1": ("-", 0.01, 50.0), "PTX2": ("-", -50.0, 50.0), "PTX3": ("-", -20.0, 20.0),
+    "PTY1": ("-", 0.01, 50.0), "PTY2": ("-", 0.01, 50.0),
+    "QSY1": ("-", 0.0, 0.2),
+    "low_speed_damping": ("N s/m", 0.0, 1e5),
+    "low_speed_threshold": ("m/s", 0.05, 10.0),
+}
+_DRIVELINE = {
+    "max_wheel_power": ("W", 1e3, 1e6),
+    "max_tractive_force": ("N", 100.0, 1e5),
+    "brake_balance_front": ("-", 0.0, 1.0),
+    "max_brake_force": ("N", 100.0, 1e5),
+}
+_AERO = {
+    "drag_area": ("m^2", 0.0, 20.0),
 }
 
 
@@ -103,6 +134,7 @@ class Masses:
     sprung_yaw_inertia: float
     rear_axle_roll_inertia: float
     wheel_spin_inertia: float
+    wheel_mass: float  # kg, one wheel with tyre (part of the unsprung masses above)
 
     @property
     def total(self) -> float:
@@ -131,14 +163,63 @@ class Masses:
 
 
 @dataclass(frozen=True)
+class MagicFormula:
+    """Magic Formula (MF2002) coefficients of the full car's tyre, named as in a .tir file (lower case).
+
+    Only the pure-slip, combined-slip (cosine weighting), relaxation-length and rolling-resistance
+    coefficients the full car uses are here; ``fnomin`` [N] is the effective nominal load (FNOMIN x
+    LFZO). ``low_speed_damping`` [N s/m] and ``low_speed_threshold`` [m/s] set the carcass damping that
+    is blended in below the threshold speed so the tyre can hold the vehicle at standstill.
+    """
+
+    fnomin: float
+    pcx1: float
+    pdx1: float
+    pdx2: float
+    pex1: float
+    pex2: float
+    pex3: float
+    pex4: float
+    pkx1: float
+    pkx2: float
+    pkx3: float
+    pcy1: float
+    pdy1: float
+    pdy2: float
+    pey1: float
+    pey2: float
+    pky1: float
+    pky2: float
+    rbx1: float
+    rbx2: float
+    rcx1: float
+    rex1: float
+    rex2: float
+    rby1: float
+    rby2: float
+    rcy1: float
+    rey1: float
+    rey2: float
+    ptx1: float
+    ptx2: float
+    ptx3: float
+    pty1: float
+    pty2: float
+    qsy1: float
+    low_speed_damping: float
+    low_speed_threshold: float
+
+
+@dataclass(frozen=True)
 class Tyre:
-    """Tyre size and radial properties (one tyre)."""
+    """Tyre size and radial properties (one tyre), and the Magic Formula data of the full car."""
 
     size: str
     unloaded_radius: float  # m
     width: float  # m
     vertical_stiffness: float  # N/m
     vertical_damping: float  # N s/m
+    magic_formula: MagicFormula
 
 
 @dataclass(frozen=True)
@@ -175,6 +256,23 @@ def _variant(linear, nonlinear, variant: str, what: str):
 class Steering:
     ratio: float  # handwheel angle / road-wheel angle [-]
     max_road_wheel_angle: float  # rad
+    ackermann_fraction: float  # [-] 0 = parallel steer, 1 = ideal Ackermann inner/outer angles
+
+
+@dataclass(frozen=True)
+class Driveline:
+    """Drive and brake layout of the full car."""
+
+    driven_axle: str  # "front" or "rear"
+    max_wheel_power: float  # W, at the driven wheels
+    max_tractive_force: float  # N, at the driven wheels (low-gear limit)
+    brake_balance_front: float  # [-] share of the brake force on the front axle
+    max_brake_force: float  # N, all wheels together
+
+
+@dataclass(frozen=True)
+class Aero:
+    drag_area: float  # m^2, drag coefficient x frontal area
 
 
 @dataclass(frozen=True)
@@ -189,6 +287,8 @@ class Vehicle:
     front: AxleSuspension
     rear: AxleSuspension
     steering: Steering
+    driveline: Driveline
+    aero: Aero
     source_file: str
     provenance: dict[str, str] = field(compare=False, repr=False)
     raw: dict[str, Any] = field(compare=False, repr=False)
@@ -223,6 +323,15 @@ class Vehicle:
     def static_tyre_deflection_rear(self) -> float:
         """Static radial deflection of a rear tyre [m]."""
         return 0.5 * self.mass.rear_axle_load * GRAVITY / self.tyre.vertical_stiffness
+
+    def tyre_contact_length(self, axle: str = "front") -> float:
+        """Geometric contact-patch length [m] of a statically loaded tyre: the chord 2 sqrt(2 r d - d^2) of
+        the unloaded radius r at the static deflection d. Used as the enveloping length of road inputs."""
+        d = {"front": self.static_tyre_deflection_front, "rear": self.static_tyre_deflection_rear}.get(axle)
+        if d is None:
+            raise ValueError(f"axle must be 'front' or 'rear', got {axle!r}")
+        r = self.tyre.unloaded_radius
+        return 2.0 * math.sqrt(2.0 * r * d - d * d)
 
     # --- legs -----------------------------------------------------------------------------------------
     def front_leg(self, spring: str = "linear", damper: str = "linear") -> SuspensionLeg:
@@ -393,7 +502,7 @@ def load_vehicle(path: str | Path | None = None) -> Vehicle:
     except tomllib.TOMLDecodeError as e:
         raise DataFileError(f"{path}: not valid TOML ({e})") from None
     r = _Reader(path, data)
-    top = {"schema", "name", "geometry", "mass", "tyre", "front", "rear", "steering"}
+    top = {"schema", "name", "geometry", "mass", "tyre", "front", "rear", "steering", "driveline", "aero"}
     r.check_keys(data, top, "top level")
     if data["schema"] != SCHEMA:
         r.fail("schema", f"expected '{SCHEMA}', got {data['schema']!r}")
@@ -402,19 +511,34 @@ def load_vehicle(path: str | Path | None = None) -> Vehicle:
     geometry = Geometry(**r.section("geometry", _GEOMETRY))
     mass = Masses(**r.section("mass", _MASS))
     tyre_t = r.table(data, "tyre", "")
-    r.check_keys(tyre_t, set(_TYRE) | {"size"}, "tyre")
+    r.check_keys(tyre_t, set(_TYRE) | {"size", "magic_formula"}, "tyre")
     if not isinstance(tyre_t["size"], str):
         r.fail("tyre.size", "must be a string such as '205/65R15'")
-    tyre = Tyre(size=tyre_t["size"], **{k: r.quantity(tyre_t, k, "tyre", *_TYRE[k]) for k in _TYRE})
+    mf_t = r.table(tyre_t, "magic_formula", "tyre")
+    r.check_keys(mf_t, set(_MAGIC_FORMULA), "tyre.magic_formula")
+    magic_formula = MagicFormula(**{k.lower(): r.quantity(mf_t, k, "tyre.magic_formula", *_MAGIC_FORMULA[k])
+                                    for k in _MAGIC_FORMULA})
+    tyre = Tyre(size=tyre_t["size"], magic_formula=magic_formula,
+                **{k: r.quantity(tyre_t, k, "tyre", *_TYRE[k]) for k in _TYRE})
     steering = Steering(**r.section("steering", _STEERING))
+    drive_t = r.table(data, "driveline", "")
+    r.check_keys(drive_t, set(_DRIVELINE) | {"driven_axle"}, "driveline")
+    if drive_t["driven_axle"] not in ("front", "rear"):
+        r.fail("driveline.driven_axle", f"must be 'front' or 'rear', got {drive_t['driven_axle']!r}")
+    driveline = Driveline(driven_axle=drive_t["driven_axle"],
+                          **{k: r.quantity(drive_t, k, "driveline", *_DRIVELINE[k]) for k in _DRIVELINE})
+    aero = Aero(**r.section("aero", _AERO))
     if mass.sprung_front <= 0.0 or mass.sprung_rear <= 0.0:
         r.fail("mass", "unsprung masses exceed the axle loads: the sprung mass would be negative")
     if geometry.rear_spring_track > geometry.track_rear or geometry.rear_damper_track > geometry.track_rear:
         r.fail("geometry", "rear spring and damper tracks must not exceed the rear wheel track")
     front = r.axle("front", geometry.track_front)
     rear = r.axle("rear", geometry.rear_spring_track)
+    if 2.0 * mass.wheel_mass >= mass.unsprung_rear_axle or mass.wheel_mass >= mass.unsprung_front_corner:
+        r.fail("mass.wheel_mass", "the wheels must be lighter than the unsprung masses that contain them")
     vehicle = Vehicle(name=data["name"], geometry=geometry, mass=mass, tyre=tyre, front=front, rear=rear,
-                      steering=steering, source_file=str(path), provenance=r.provenance, raw=data)
+                      steering=steering, driveline=driveline, aero=aero, source_file=str(path),
+                      provenance=r.provenance, raw=data)
     # the legs must be buildable (springs able to carry the design loads)
     for variant in ("linear", "nonlinear"):
         try:
