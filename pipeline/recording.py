@@ -715,8 +715,9 @@ def _scan(path: Path) -> _Contents:
                         out.messages[ch.topic].append(rec)
                 elif isinstance(rec, Metadata):
                     out.metadata[rec.name] = dict(rec.metadata)
-        except (mcap.exceptions.McapError, EOFError, ValueError, OSError, KeyError) as e:
-            # the tail of a killed run: a chunk or record cut short, or garbage after it
+        except Exception as e:  # noqa: BLE001
+            # the tail of a killed run: a record cut short or garbage after it, on which the record parser,
+            # struct, lz4 or zstd raise their own errors; everything read before it is kept
             out.truncated = f"{type(e).__name__}: {e}" if str(e) else type(e).__name__
         else:
             out.truncated = "" if _has_footer(path) else "file ends without footer"
@@ -739,7 +740,7 @@ def read_metadata(path: str | Path) -> dict[str, dict[str, str]]:
     _check_file(path)
     try:
         return _read_finished(path).metadata
-    except (mcap.exceptions.McapError, EOFError, ValueError, OSError):
+    except Exception:  # noqa: BLE001 -- unfinished file: see read_recording
         return _scan(path).metadata
 
 
@@ -758,7 +759,9 @@ def read_recording(path: str | Path) -> RunRecord:
     _check_file(path)
     try:
         contents = _read_finished(path)
-    except (mcap.exceptions.McapError, EOFError, ValueError, OSError):
+    except Exception:  # noqa: BLE001
+        # no valid footer/summary (the writer was killed): the seeking reader raises McapError, EOFError,
+        # struct.error or others depending on where the file ends; scan what is there instead
         contents = _scan(path)
         if not contents.truncated:
             contents.truncated = "the seeking reader could not open the file"

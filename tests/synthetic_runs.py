@@ -161,7 +161,7 @@ def main(argv: list[str] | None = None) -> int:
         rec.begin(record.header)
         for block in blocks(record):
             rec.append(block)
-            print(f"block {block.t[-1]!r}", flush=True)
+            print(f"block {float(block.t[-1])!r}", flush=True)
             time.sleep(args.sleep)
         rec.end(record)
     print("done", flush=True)
