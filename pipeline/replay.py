@@ -97,12 +97,19 @@ def _slug(text: str) -> str:
 
 
 def _unique(items: list[str], fallback: list[str]) -> list[str]:
-    """Make items unique: first by appending the fallback text, then a counter."""
-    out = [f"{it} ({fb})" if items.count(it) > 1 else it for it, fb in zip(items, fallback)]
+    """Make items unique: tell equal items apart by their fallback text where that differs (e.g. the
+    manoeuvre), then by a counter."""
+    out = list(items)
+    for it in set(items):
+        group = [i for i, x in enumerate(items) if x == it]
+        if len(group) > 1 and len({fallback[i] for i in group}) > 1:
+            for i in group:
+                out[i] = f"{it} ({fallback[i]})"
+    counts = {it: out.count(it) for it in out}
     seen: dict[str, int] = {}
     for i, it in enumerate(out):
-        seen[it] = seen.get(it, 0) + 1
-        if out.count(it) > 1:
+        if counts[it] > 1:
+            seen[it] = seen.get(it, 0) + 1
             out[i] = f"{it} #{seen[it]}"
     return out
 
