@@ -37,7 +37,7 @@ from .characteristics import AntiRollBar, SuspensionLeg
 from .errors import SimulationError
 from .inputs import TrackInput
 from .response import TimeResponse
-from .statespace import RK4_STABILITY_LIMIT, StateSpace, check_dt, integrate_linear
+from .statespace import RK4_STABILITY_LIMIT, StateSpace, check_dt, integrate_linear, output_rows
 from .vehicle import GRAVITY, Vehicle
 
 STATE = ("z_s", "phi_s", "z_u", "phi_u", "v_s", "omega_s", "v_u", "omega_u")
@@ -250,50 +250,74 @@ def _check_inputs(left: TrackInput, right: TrackInput):
 
 
 def _response(p: HalfCarParams, left: TrackInput, right: TrackInput, out: np.ndarray) -> TimeResponse:
+    """out: (16, n+1) rows STATE, a_s, alpha_s, a_u, alpha_u, F_susp_L/R, F_tyre_L/R."""
     s0, ys = p.static_travel, p.spring_half_track
-    zs, ps, zu, pu = out[:, 0], out[:, 1], out[:, 2], out[:, 3]
-    sig = {"z_rL": left.z_out.copy(), "z_rR": right.z_out.copy(), "zd_rL": left.zd_out.copy(),
-           "zd_rR": right.zd_out.copy()}
+    zs, ps, zu, pu = out[0], out[1], out[2], out[3]
+    sig = {"z_rL": left.z[::2], "z_rR": right.z[::2], "zd_rL": left.zd[::2], "zd_rR": right.zd[::2]}
     for i, name in enumerate(STATE):
-        sig[name] = out[:, i]
+        sig[name] = out[i]
     for i, name in enumerate(("a_s", "alpha_s", "a_u", "alpha_u", "F_susp_L", "F_susp_R", "F_tyre_L",
                               "F_tyre_R")):
-        sig[name] = out[:, 8 + i]
+        sig[name] = out[8 + i]
     sig["travel_L"] = s0 + (zu + ys * pu) - (zs + ys * ps)
     sig["travel_R"] = s0 + (zu - ys * pu) - (zs - ys * ps)
     sig["in_contact_L"] = (sig["F_tyre_L"] > 0.0).astype(float)
     sig["in_contact_R"] = (sig["F_tyre_R"] > 0.0).astype(float)
-    return TimeResponse(left.t, sig, dict(UNITS), {"model": "half_car", "static_travel": s0})
+    return TimeResponse(left.t, sig, UNITS, {"model": "half_car", "static_travel": s0})
 
 
-def _linear_outputs(p: HalfCarParams, left: TrackInput, right: TrackInput) -> np.ndarray | None:
-    ss = state_space(p)
-    U = np.column_stack([left.z, right.z, left.zd, right.zd])
-    X = integrate_linear(ss, U, left.dt, "half car")
-    u0 = U[::2]
-    Y = X @ ss.C.T + u0 @ ss.D.T
+def _output_map(p: HalfCarParams, ss: StateSpace):
+    """Cy, Dy, y0 of the 18 recorded rows of a linear design: states, accelerations, F_susp_L/R,
+    F_tyre_L/R (totals) and travel_L/R."""
     leg = p.leg
-    s0 = p.static_travel
-    tr = s0 + Y[:, 8:10]
-    if np.any(tr > leg.bump_stop.clearance) or np.any(tr < -leg.rebound_stop.clearance):
-        return None
-    t0 = p.tyre_stiffness * p.static_tyre_deflection
-    ft = t0 + Y[:, 10:12]
-    if p.tyre_liftoff and np.any(ft < 0.0):
-        return None
-    # suspension force at each side (spring seat + damper mount + bar), total including static load
-    k = leg.spring.slope(leg.design_deflection + s0)
+    k = leg.spring.slope(leg.design_deflection + p.static_travel)
     c = leg.damper.slope(0.0)
-    yd = p.damper_half_track
-    vs, ws, vu, wu = X[:, 4], X[:, 5], X[:, 6], X[:, 7]
-    dsl, dsr = Y[:, 8], Y[:, 9]
-    wl = (vu + yd * wu) - (vs + yd * ws)
-    wr = (vu - yd * wu) - (vs - yd * ws)
-    farb = p.arb_rate * (dsl - dsr)
-    fs0 = 0.5 * p.sprung_mass * p.gravity
-    fl = fs0 + k * dsl + c * wl + farb
-    fr = fs0 + k * dsr + c * wr - farb
-    return np.column_stack([X, Y[:, 4:8], fl, fr, ft])
+    ys, yd, ka = p.spring_half_track, p.damper_half_track, p.arb_rate
+    gsL, gsR = np.array([-1.0, -ys, 1.0, ys]), np.array([-1.0, ys, 1.0, -ys])
+    gdL, gdR = np.array([-1.0, -yd, 1.0, yd]), np.array([-1.0, yd, 1.0, -yd])
+    Cy = np.zeros((18, 8))
+    Dy = np.zeros((18, 4))
+    y0 = np.zeros(18)
+    Cy[:8] = np.eye(8)
+    Cy[8:12], Dy[8:12] = ss.A[4:], ss.B[4:]
+    Cy[12, :4], Cy[12, 4:] = k * gsL + ka * (gsL - gsR), c * gdL
+    Cy[13, :4], Cy[13, 4:] = k * gsR - ka * (gsL - gsR), c * gdR
+    y0[12:14] = 0.5 * p.sprung_mass * p.gravity
+    for row, name in ((14, "F_tyre_L"), (15, "F_tyre_R")):
+        Cy[row], Dy[row] = ss.C[ss.output_index(name)], ss.D[ss.output_index(name)]
+        y0[row] = p.tyre_stiffness * p.static_tyre_deflection
+    Cy[16, :4], Cy[17, :4] = gsL, gsR
+    y0[16:18] = p.static_travel
+    return Cy, Dy, y0
+
+
+def _stack(left: TrackInput, right: TrackInput) -> np.ndarray:
+    return np.vstack([left.z, right.z, left.zd, right.zd])
+
+
+def _linear_response(p: HalfCarParams, left: TrackInput, right: TrackInput) -> TimeResponse | None:
+    """Linear fast path (RK4-equivalent recurrence; outputs other than travel and tyre forces computed on
+    first use); None when a stop engaged or a tyre lifted off, so the caller falls back to RK4."""
+    ss = state_space(p)
+    Cy, Dy, y0 = _output_map(p, ss)
+    U = _stack(left, right)
+    X = integrate_linear(ss, U, left.dt, "half car")
+    U0 = np.ascontiguousarray(U[:, ::2])
+    ftl, ftr, trl, trr = output_rows(Cy, Dy, y0, X, U0, (14, 15, 16, 17))
+    leg = p.leg
+    if (max(trl.max(), trr.max()) > leg.bump_stop.clearance
+            or min(trl.min(), trr.min()) < -leg.rebound_stop.clearance):
+        return None
+    if p.tyre_liftoff and min(ftl.min(), ftr.min()) < 0.0:
+        return None
+    sig = {"z_rL": U0[0], "z_rR": U0[1], "zd_rL": U0[2], "zd_rR": U0[3]}
+    for i, name in enumerate(STATE):
+        sig[name] = X[i]
+    sig.update(travel_L=trl, travel_R=trr, F_tyre_L=ftl, F_tyre_R=ftr, in_contact_L=np.ones_like(ftl),
+               in_contact_R=np.ones_like(ftr))
+    lazy = {name: (lambda row=row: output_rows(Cy, Dy, y0, X, U0, (row,))[0])
+            for row, name in enumerate(("a_s", "alpha_s", "a_u", "alpha_u", "F_susp_L", "F_susp_R"), start=8)}
+    return TimeResponse(left.t, sig, UNITS, {"model": "half_car", "static_travel": p.static_travel}, lazy)
 
 
 def simulate(p: HalfCarParams, left: TrackInput, right: TrackInput, x0=None) -> TimeResponse:
@@ -306,16 +330,16 @@ def simulate(p: HalfCarParams, left: TrackInput, right: TrackInput, x0=None) -> 
     """
     _check_inputs(left, right)
     if x0 is None and p.is_linear:
-        out = _linear_outputs(p, left, right)
-        if out is not None:
-            return _response(p, left, right, out)
+        r = _linear_response(p, left, right)
+        if r is not None:
+            return r
     return _simulate_rk4(p, left, right, np.zeros(8) if x0 is None else np.asarray(x0, dtype=float))
 
 
 def _simulate_rk4(p, left, right, x0):
     check_dt(left.dt, p.max_stable_dt, "half car")
     leg, hp = p.packed()
-    out = np.empty((left.n_steps + 1, 16))
+    out = np.empty((16, left.n_steps + 1))
     bad = kernels.half_car_rk4(leg, leg, hp, left.dt, left.z, left.zd, right.z, right.zd, x0, out)
     if bad >= 0:
         raise SimulationError(f"half car simulation diverged at t = {bad * left.dt:.4f} s "
@@ -338,12 +362,12 @@ def simulate_batch(designs: list[HalfCarParams], left: TrackInput,
     for i, d in enumerate(designs):
         if d.is_linear:
             try:
-                out = _linear_outputs(d, left, right)
+                r = _linear_response(d, left, right)
             except SimulationError as e:
                 res[i] = e
                 continue
-            if out is not None:
-                res[i] = _response(d, left, right, out)
+            if r is not None:
+                res[i] = r
                 continue
         check_dt(left.dt, d.max_stable_dt, "half car")
         rk4.append(i)
@@ -354,7 +378,7 @@ def simulate_batch(designs: list[HalfCarParams], left: TrackInput,
         for j, (lp, _) in enumerate(packs):
             legs[j, :lp.size] = lp
         hps = np.array([hp for _, hp in packs])
-        outs = np.empty((len(rk4), left.n_steps + 1, 16))
+        outs = np.empty((len(rk4), 16, left.n_steps + 1))
         status = np.empty(len(rk4), dtype=np.int64)
         kernels.half_car_batch(legs, legs, hps, left.dt, left.z, left.zd, right.z, right.zd, np.zeros(8),
                                outs, status)
@@ -384,12 +408,12 @@ def simulate_reference(p: HalfCarParams, left: TrackInput, right: TrackInput, rt
                     max_step=0.5 * left.dt)
     if not sol.success:
         raise SimulationError(f"solve_ivp failed: {sol.message}")
-    out = np.empty((left.t.size, 16))
+    out = np.empty((16, left.t.size))
     for k, x in enumerate(sol.y.T):
         u = (left.z_out[k], right.z_out[k], left.zd_out[k], right.zd_out[k])
         d = rhs(0.0, x, u, p)
         eL, eR, dL, dR, tL, tR = _forces(p, x, u)
-        out[k, :8] = x
-        out[k, 8:12] = d[4:]
-        out[k, 12:] = (eL + dL, eR + dR, tL, tR)
+        out[:8, k] = x
+        out[8:12, k] = d[4:]
+        out[12:, k] = (eL + dL, eR + dR, tL, tR)
     return _response(p, left, right, out)

@@ -9,6 +9,7 @@ from __future__ import annotations
 
 import math
 from dataclasses import dataclass
+from functools import cached_property
 
 import numpy as np
 
@@ -43,11 +44,21 @@ class TrackInput:
         object.__setattr__(self, "z", z)
         object.__setattr__(self, "zd", zd)
 
+    @cached_property
+    def stacked(self) -> np.ndarray:
+        """(2, 2n+1) array of z and zd, the input layout of the compiled linear kernels."""
+        return np.ascontiguousarray(np.vstack([self.z, self.zd]))
+
+    @cached_property
+    def stacked_out(self) -> np.ndarray:
+        """(2, n+1) array of z and zd at the output times."""
+        return np.ascontiguousarray(self.stacked[:, ::2])
+
     @property
     def n_steps(self) -> int:
         return (self.z.size - 1) // 2
 
-    @property
+    @cached_property
     def t(self) -> np.ndarray:
         """Output times [s] (the full steps)."""
         return np.arange(self.n_steps + 1) * self.dt
@@ -62,20 +73,41 @@ class TrackInput:
         return self.zd[::2]
 
 
+# 8-point Gauss-Legendre rule on [-1, 1] for the tyre enveloping average
+_GL_X, _GL_W = np.polynomial.legendre.leggauss(8)
+
+
 def from_road(road, speed: float, duration: float, dt: float, track: str = "left",
-              delay: float = 0.0) -> TrackInput:
+              delay: float = 0.0, envelope_length: float = 0.0) -> TrackInput:
     """Sample ``road`` (an object with ``height(x, track)`` and ``slope(x, track)``) for a wheel moving at
     constant ``speed`` [m/s] for ``duration`` [s] with step ``dt`` [s]; the wheel is at x = speed*(t -
-    delay) [m], so a rear axle uses delay = wheelbase / speed [s]."""
+    delay) [m], so a rear axle uses delay = wheelbase / speed [s].
+
+    ``envelope_length`` [m] > 0 replaces the point contact by the average of the road over that length
+    centred on the wheel (a moving-average enveloping model of the contact patch; ISO 8608 notes that
+    wavelengths shorter than the contact patch are enveloped by the tyre). The average is an 8-point
+    Gauss-Legendre quadrature, applied to the height and the slope alike so they stay consistent.
+    ``Vehicle.tyre_contact_length`` gives the static patch length of the vehicle's tyre.
+    """
     if not (isinstance(speed, (int, float)) and math.isfinite(speed) and speed > 0.0):
         raise ValueError(f"speed must be a positive number of m/s, got {speed!r}")
     if not (math.isfinite(delay) and delay >= 0.0):
         raise ValueError(f"delay must be >= 0 s, got {delay!r}")
+    if not (math.isfinite(envelope_length) and envelope_length >= 0.0):
+        raise ValueError(f"envelope_length must be >= 0 m, got {envelope_length!r}")
     n = _check_dt_duration(dt, duration)
     th = np.arange(2 * n + 1) * (0.5 * dt)
     x = speed * (th - delay)
-    z = np.asarray(road.height(x, track), dtype=float)
-    zd = speed * np.asarray(road.slope(x, track), dtype=float)
+    if envelope_length == 0.0:
+        z = np.asarray(road.height(x, track), dtype=float)
+        zd = speed * np.asarray(road.slope(x, track), dtype=float)
+    else:
+        z = np.zeros_like(x)
+        zd = np.zeros_like(x)
+        for xi, wi in zip(_GL_X, _GL_W):
+            xs = x + 0.5 * envelope_length * xi
+            z += 0.5 * wi * np.asarray(road.height(xs, track), dtype=float)
+            zd += 0.5 * wi * speed * np.asarray(road.slope(xs, track), dtype=float)
     return TrackInput(dt=float(dt), z=z, zd=zd)
 
 

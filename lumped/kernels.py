@@ -143,7 +143,7 @@ def _qc_acc(leg, lay, ms, mu, kt, ct, liftoff, s0, d0, fs0, zs, zu, vs, vu, zr, 
 @njit(cache=True)
 def quarter_car_rk4(leg, qp, dt, zr, zrd, x0, out):
     """Integrate the quarter car. zr, zrd: road height [m] and rate [m/s] on the half-step grid (2n+1).
-    out: (n+1, 8) array filled with z_s, z_u, v_s, v_u, a_s, a_u, F_susp, F_tyre. Returns the index of
+    out: (8, n+1) array filled with z_s, z_u, v_s, v_u, a_s, a_u, F_susp, F_tyre. Returns the index of
     the first non-finite sample or -1."""
     ms, mu, kt, ct = qp[0], qp[1], qp[2], qp[3]
     liftoff = qp[4] != 0.0
@@ -156,14 +156,14 @@ def quarter_car_rk4(leg, qp, dt, zr, zrd, x0, out):
     for k in range(n + 1):
         j = 2 * k
         a1, b1, f1, t1 = _qc_acc(leg, lay, ms, mu, kt, ct, liftoff, s0, d0, fs0, zs, zu, vs, vu, zr[j], zrd[j])
-        out[k, 0] = zs
-        out[k, 1] = zu
-        out[k, 2] = vs
-        out[k, 3] = vu
-        out[k, 4] = a1
-        out[k, 5] = b1
-        out[k, 6] = f1
-        out[k, 7] = t1
+        out[0, k] = zs
+        out[1, k] = zu
+        out[2, k] = vs
+        out[3, k] = vu
+        out[4, k] = a1
+        out[5, k] = b1
+        out[6, k] = f1
+        out[7, k] = t1
         if not (math.isfinite(zs) and math.isfinite(zu) and math.isfinite(a1) and math.isfinite(b1)):
             return k
         if k == n:
@@ -224,7 +224,7 @@ def _hc_acc(legL, layL, legR, layR, hp, fs0, zs, ps, zu, pu, vzs, vps, vzu, vpu,
 
 @njit(cache=True)
 def half_car_rk4(legL, legR, hp, dt, zl, zld, zrr, zrrd, x0, out):
-    """Integrate the half car. out: (n+1, 16): z_s, phi_s, z_u, phi_u, their rates, their accelerations,
+    """Integrate the half car. out: (16, n+1): z_s, phi_s, z_u, phi_u, their rates, their accelerations,
     F_susp_L, F_susp_R, F_tyre_L, F_tyre_R. Returns the index of the first non-finite sample or -1."""
     layL = leg_layout(legL)
     layR = leg_layout(legR)
@@ -247,10 +247,10 @@ def half_car_rk4(legL, legR, hp, dt, zl, zld, zrr, zrrd, x0, out):
             k1[i] = x[4 + i]
             k1[4 + i] = r[i]
         for i in range(8):
-            out[k, i] = x[i]
+            out[i, k] = x[i]
         for i in range(4):
-            out[k, 8 + i] = r[i]
-            out[k, 12 + i] = r[4 + i]
+            out[8 + i, k] = r[i]
+            out[12 + i, k] = r[4 + i]
         ok = True
         for i in range(8):
             if not math.isfinite(x[i]):
@@ -321,29 +321,40 @@ def rk4_matrices(A: np.ndarray, B: np.ndarray, dt: float):
     return P, Q0, Qh, Q1
 
 
-@njit(cache=True)
-def linear_recurrence(P, Q0, Qh, Q1, U, x0, X):
-    """X[k] = state at step k. U: (2n+1, m) inputs on the half-step grid. X: (n+1, nx) output."""
-    nx = P.shape[0]
-    m = U.shape[1]
-    n = (U.shape[0] - 1) // 2
-    x = np.empty(nx)
-    y = np.empty(nx)
-    for i in range(nx):
-        x[i] = x0[i]
-    for k in range(n + 1):
-        for i in range(nx):
-            X[k, i] = x[i]
-        if k == n:
-            break
-        j = 2 * k
-        for i in range(nx):
-            acc = 0.0
-            for c in range(nx):
-                acc += P[i, c] * x[c]
-            for c in range(m):
-                acc += Q0[i, c] * U[j, c] + Qh[i, c] * U[j + 1, c] + Q1[i, c] * U[j + 2, c]
-            y[i] = acc
-        for i in range(nx):
-            x[i] = y[i]
-    return -1
+_LINEAR_KERNELS: dict = {}
+
+
+def linear_states_kernel(nx: int, m: int):
+    """Compiled RK4-equivalent recurrence for nx states and m inputs:
+    X[:, k+1] = P X[:, k] + Q [u(k); u(k+1/2); u(k+1)], with Q = [Q0 | Qh | Q1] (nx, 3m), U (m, 2n+1) on
+    the half-step grid, X (nx, n+1). The sizes are compile-time constants of the returned function, so
+    the small loops unroll: measured 0.75 ms instead of 2.0 ms for the half car's 20 s run."""
+    key = (nx, m)
+    if key not in _LINEAR_KERNELS:
+
+        @njit(cache=True)
+        def recurrence(P, Q, U, X):
+            n = (U.shape[1] - 1) // 2
+            x = np.zeros(nx)
+            xn = np.empty(nx)
+            for k in range(n + 1):
+                for i in range(nx):
+                    X[i, k] = x[i]
+                if k == n:
+                    break
+                j = 2 * k
+                for i in range(nx):
+                    acc = 0.0
+                    for c in range(nx):
+                        acc += P[i, c] * x[c]
+                    for c in range(m):
+                        acc += Q[i, c] * U[c, j] + Q[i, m + c] * U[c, j + 1] + Q[i, 2 * m + c] * U[c, j + 2]
+                    xn[i] = acc
+                if not math.isfinite(xn[0]):
+                    return k + 1
+                for i in range(nx):
+                    x[i] = xn[i]
+            return -1
+
+        _LINEAR_KERNELS[key] = recurrence
+    return _LINEAR_KERNELS[key]

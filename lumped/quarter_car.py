@@ -31,7 +31,7 @@ from .characteristics import SuspensionLeg
 from .errors import SimulationError
 from .inputs import TrackInput
 from .response import TimeResponse
-from .statespace import RK4_STABILITY_LIMIT, StateSpace, check_dt, integrate_linear
+from .statespace import RK4_STABILITY_LIMIT, StateSpace, check_dt, integrate_linear, output_rows
 from .vehicle import GRAVITY, Vehicle
 
 STATE = ("z_s", "z_u", "v_s", "v_u")
@@ -173,73 +173,91 @@ def max_stable_dt(p: QuarterCarParams) -> float:
 # Simulation
 
 def _response(p: QuarterCarParams, road: TrackInput, out: np.ndarray) -> TimeResponse:
+    """out: (8, n+1) rows z_s, z_u, v_s, v_u, a_s, a_u, F_susp, F_tyre."""
     s0 = p.static_travel
-    zs, zu, vs, vu, a_s, a_u, fs, ft = out.T
-    sig = {"z_r": road.z_out.copy(), "zd_r": road.zd_out.copy(), "z_s": zs, "z_u": zu, "v_s": vs, "v_u": vu,
-           "a_s": a_s, "a_u": a_u, "travel": s0 + zu - zs, "travel_velocity": vu - vs, "F_susp": fs,
+    zs, zu, vs, vu, a_s, a_u, fs, ft = out
+    travel = s0 + zu - zs
+    sig = {"z_r": road.z[::2], "zd_r": road.zd[::2], "z_s": zs, "z_u": zu, "v_s": vs, "v_u": vu,
+           "a_s": a_s, "a_u": a_u, "travel": travel, "travel_velocity": vu - vs, "F_susp": fs,
            "F_tyre": ft, "in_contact": (ft > 0.0).astype(float)}
-    return TimeResponse(road.t, sig, dict(UNITS), {"model": "quarter_car", "static_travel": s0,
-                                                    "static_tyre_force": p.tyre_stiffness * p.static_tyre_deflection})
+    return TimeResponse(road.t, sig, UNITS, {"model": "quarter_car", "static_travel": s0,
+                                             "static_tyre_force": p.tyre_stiffness * p.static_tyre_deflection})
 
 
-def _linear_outputs(p: QuarterCarParams, road: TrackInput) -> np.ndarray | None:
-    """Linear fast path: states from the RK4-equivalent recurrence, outputs in numpy. Returns None when
-    the run left the linear regime (a stop engaged or the tyre lifted off), so the caller falls back to
-    the nonlinear kernel."""
+def _output_map(p: QuarterCarParams, ss: StateSpace):
+    """Cy, Dy, y0 giving the 9 recorded rows (states, accelerations, F_susp, F_tyre, travel) of a linear
+    design from its state and input."""
+    k = p.leg.spring.slope(p.leg.design_deflection + p.static_travel)
+    c = p.leg.damper.slope(0.0)
+    Cy = np.zeros((9, 4))
+    Dy = np.zeros((9, 2))
+    Cy[:4] = np.eye(4)
+    Cy[4:6], Dy[4:6] = ss.A[2:], ss.B[2:]
+    Cy[6] = [-k, k, -c, c]
+    Cy[7], Dy[7] = ss.C[ss.output_index("F_tyre")], ss.D[ss.output_index("F_tyre")]
+    Cy[8] = [-1.0, 1.0, 0.0, 0.0]
+    y0 = np.zeros(9)
+    y0[6] = p.sprung_mass * p.gravity
+    y0[7] = p.tyre_stiffness * p.static_tyre_deflection
+    y0[8] = p.static_travel
+    return Cy, Dy, y0
+
+
+def _linear_response(p: QuarterCarParams, road: TrackInput) -> TimeResponse | None:
+    """Linear fast path: states from the RK4-equivalent recurrence; the travel and tyre force are checked
+    at once, the other outputs are computed when first used. Returns None when the run left the linear
+    regime (a stop engaged or the tyre lifted off), so the caller falls back to the nonlinear kernel."""
     ss = state_space(p)
-    U = np.column_stack([road.z, road.zd])
-    X = integrate_linear(ss, U, road.dt, "quarter car")
-    zs, zu, vs, vu = X.T
-    travel = p.static_travel + zu - zs
+    Cy, Dy, y0 = _output_map(p, ss)
+    X = integrate_linear(ss, road.stacked, road.dt, "quarter car")
+    U0 = road.stacked_out
+    ft, travel = output_rows(Cy, Dy, y0, X, U0, (7, 8))
     leg = p.leg
-    if np.any(travel > leg.bump_stop.clearance) or np.any(travel < -leg.rebound_stop.clearance):
+    if travel.max() > leg.bump_stop.clearance or travel.min() < -leg.rebound_stop.clearance:
         return None
-    u0 = U[::2]
-    acc = X @ ss.A[2:].T + u0 @ ss.B[2:].T
-    k = leg.spring.slope(leg.design_deflection + p.static_travel)
-    c = leg.damper.slope(0.0)
-    fs = p.sprung_mass * p.gravity + k * (zu - zs) + c * (vu - vs)
-    ft = (p.tyre_stiffness * (p.static_tyre_deflection + u0[:, 0] - zu)
-          + p.tyre_damping * (u0[:, 1] - vu))
-    if p.tyre_liftoff and np.any(ft < 0.0):
+    if p.tyre_liftoff and ft.min() < 0.0:
         return None
-    return np.column_stack([X, acc, fs, ft])
+    sig = {"z_r": U0[0], "zd_r": U0[1], "z_s": X[0], "z_u": X[1], "v_s": X[2], "v_u": X[3], "travel": travel,
+           "F_tyre": ft, "in_contact": np.ones_like(ft)}
+    lazy = {name: (lambda row=row: output_rows(Cy, Dy, y0, X, U0, (row,))[0])
+            for name, row in (("a_s", 4), ("a_u", 5), ("F_susp", 6))}
+    lazy["travel_velocity"] = lambda: X[3] - X[2]
+    return TimeResponse(road.t, sig, UNITS, {"model": "quarter_car", "static_travel": p.static_travel,
+                                             "static_tyre_force": y0[7]}, lazy)
 
 
-def simulate(p: QuarterCarParams, road: TrackInput, x0=None) -> TimeResponse:
-    """Simulate the quarter car over a road input with RK4 at step ``road.dt``.
-
-    Linear designs run as the equivalent linear recurrence (same numbers, about 4x faster) while the
-    stops stay clear and the tyre in contact; otherwise, and for nonlinear designs, the compiled RK4
-    kernel runs. Returns a :class:`TimeResponse` with z_r, z_s, z_u [m] (from static equilibrium), v_s,
-    v_u [m/s], a_s, a_u [m/s^2], travel [m] (from the design ride height), travel_velocity [m/s], F_susp,
-    F_tyre [N] (total, including the static load) and in_contact. Raises :class:`SimulationError` if
-    the run diverges and ValueError if ``road.dt`` is too large for a stable integration.
-    """
-    if x0 is None and p.is_linear:
-        out = _linear_outputs(p, road)
-        if out is not None:
-            return _response(p, road, out)
+def _run_rk4(p: QuarterCarParams, road: TrackInput, x0) -> TimeResponse:
     check_dt(road.dt, p.max_stable_dt, "quarter car")
     leg, qp = p.packed()
-    x0 = np.zeros(4) if x0 is None else np.asarray(x0, dtype=float)
-    out = np.empty((road.n_steps + 1, 8))
-    bad = kernels.quarter_car_rk4(leg, qp, road.dt, road.z, road.zd, x0, out)
+    out = np.empty((8, road.n_steps + 1))
+    bad = kernels.quarter_car_rk4(leg, qp, road.dt, road.z, road.zd, np.asarray(x0, dtype=float), out)
     if bad >= 0:
         raise SimulationError(f"quarter car simulation diverged at t = {bad * road.dt:.4f} s "
                               "(non-finite state); check the characteristic and the road")
     return _response(p, road, out)
 
 
+def simulate(p: QuarterCarParams, road: TrackInput, x0=None) -> TimeResponse:
+    """Simulate the quarter car over a road input with RK4 at step ``road.dt``.
+
+    Linear designs run as the equivalent linear recurrence (same numbers, several times faster) while the
+    stops stay clear and the tyre in contact; otherwise, and for nonlinear designs, the compiled RK4
+    kernel runs. Returns a :class:`TimeResponse` with z_r, z_s, z_u [m] (from static equilibrium), v_s,
+    v_u [m/s], a_s, a_u [m/s^2], travel [m] (from the design ride height), travel_velocity [m/s], F_susp,
+    F_tyre [N] (total, including the static load) and in_contact. ``x0`` [m, m, m/s, m/s] starts the run
+    away from equilibrium (RK4 kernel). Raises :class:`SimulationError` if the run diverges and ValueError
+    if ``road.dt`` is too large for a stable integration.
+    """
+    if x0 is None and p.is_linear:
+        r = _linear_response(p, road)
+        if r is not None:
+            return r
+    return _run_rk4(p, road, np.zeros(4) if x0 is None else x0)
+
+
 def simulate_rk4(p: QuarterCarParams, road: TrackInput) -> TimeResponse:
     """Always the compiled nonlinear RK4 kernel (used to check the linear fast path)."""
-    check_dt(road.dt, p.max_stable_dt, "quarter car")
-    leg, qp = p.packed()
-    out = np.empty((road.n_steps + 1, 8))
-    bad = kernels.quarter_car_rk4(leg, qp, road.dt, road.z, road.zd, np.zeros(4), out)
-    if bad >= 0:
-        raise SimulationError(f"quarter car simulation diverged at t = {bad * road.dt:.4f} s")
-    return _response(p, road, out)
+    return _run_rk4(p, road, np.zeros(4))
 
 
 def simulate_batch(designs: list[QuarterCarParams], road: TrackInput) -> list[TimeResponse | SimulationError]:
@@ -250,12 +268,12 @@ def simulate_batch(designs: list[QuarterCarParams], road: TrackInput) -> list[Ti
     for i, d in enumerate(designs):
         if d.is_linear:
             try:
-                out = _linear_outputs(d, road)
+                r = _linear_response(d, road)
             except SimulationError as e:
                 res[i] = e
                 continue
-            if out is not None:
-                res[i] = _response(d, road, out)
+            if r is not None:
+                res[i] = r
                 continue
         check_dt(road.dt, d.max_stable_dt, "quarter car")
         rk4.append(i)
@@ -266,7 +284,7 @@ def simulate_batch(designs: list[QuarterCarParams], road: TrackInput) -> list[Ti
         for j, (lp, _) in enumerate(packs):
             legs[j, :lp.size] = lp
         qps = np.array([qp for _, qp in packs])
-        outs = np.empty((len(rk4), road.n_steps + 1, 8))
+        outs = np.empty((len(rk4), 8, road.n_steps + 1))
         status = np.empty(len(rk4), dtype=np.int64)
         kernels.quarter_car_batch(legs, qps, road.dt, road.z, road.zd, np.zeros(4), outs, status)
         for j, i in enumerate(rk4):
@@ -296,7 +314,7 @@ def simulate_reference(p: QuarterCarParams, road: TrackInput, rtol: float = 1e-9
                     max_step=0.5 * road.dt)
     if not sol.success:
         raise SimulationError(f"solve_ivp failed: {sol.message}")
-    out = np.empty((road.t.size, 8))
+    out = np.empty((8, road.t.size))
     s0, t0 = p.static_travel, p.static_tyre_deflection
     for k, (t, x) in enumerate(zip(road.t, sol.y.T)):
         zs, zu, vs, vu = x
@@ -305,5 +323,5 @@ def simulate_reference(p: QuarterCarParams, road: TrackInput, rtol: float = 1e-9
         ft = p.tyre_stiffness * (t0 + road.z_out[k] - zu) + p.tyre_damping * (road.zd_out[k] - vu)
         if p.tyre_liftoff:
             ft = max(ft, 0.0)
-        out[k] = (zs, zu, vs, vu, d[2], d[3], fs, ft)
+        out[:, k] = (zs, zu, vs, vu, d[2], d[3], fs, ft)
     return _response(p, road, out)

@@ -92,14 +92,22 @@ def check_dt(dt: float, limit: float, model: str) -> None:
 
 
 def integrate_linear(ss: StateSpace, U: np.ndarray, dt: float, model: str) -> np.ndarray:
-    """States on the output grid for inputs U (2n+1, m) on the half-step grid; the same numbers as the
-    RK4 kernels, computed as a linear recurrence (see :func:`lumped.kernels.rk4_matrices`)."""
+    """States X (nx, n+1) on the output grid for inputs U (m, 2n+1) on the half-step grid, from the
+    RK4-equivalent linear recurrence (:func:`lumped.kernels.rk4_matrices`), so the numbers equal those of
+    the RK4 kernels to rounding."""
     check_dt(dt, rk4_stable_dt(ss.A), model)
     P, Q0, Qh, Q1 = kernels.rk4_matrices(ss.A, ss.B, dt)
-    n = (U.shape[0] - 1) // 2
-    X = np.empty((n + 1, ss.A.shape[0]))
-    kernels.linear_recurrence(P, Q0, Qh, Q1, np.ascontiguousarray(U), np.zeros(ss.A.shape[0]), X)
-    if not np.all(np.isfinite(X)):
-        bad = int(np.argmax(~np.all(np.isfinite(X), axis=1)))
+    nx, m = ss.B.shape
+    n = (U.shape[1] - 1) // 2
+    X = np.empty((nx, n + 1))
+    bad = kernels.linear_states_kernel(nx, m)(P, np.ascontiguousarray(np.hstack([Q0, Qh, Q1])),
+                                               np.ascontiguousarray(U), X)
+    if bad >= 0:
         raise SimulationError(f"{model} simulation diverged at t = {bad * dt:.4f} s (non-finite state)")
     return X
+
+
+def output_rows(Cy: np.ndarray, Dy: np.ndarray, y0: np.ndarray, X: np.ndarray, U0: np.ndarray, rows) -> np.ndarray:
+    """Rows of Y = Cy X + Dy U0 + y0 (only those asked for): X (nx, n), U0 (m, n) inputs at the output times."""
+    rows = list(rows)
+    return Cy[rows] @ X + Dy[rows] @ U0 + y0[rows, None]
