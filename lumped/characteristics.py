@@ -220,8 +220,13 @@ class Table(_Scaled):
                 + (-6 * t2 + 6 * t) * fs[i + 1] / h + (3 * t2 - 2 * t) * ds[i + 1])
 
     def pack(self) -> np.ndarray:
+        """[header, n, 1/h (0 if the abscissa is not uniform), x (n), f (n), d (n)]; a uniform table is
+        indexed directly instead of by bisection (same interpolant, fewer branches)."""
         n = len(self.x)
-        return np.array(self._header(KIND_TABLE) + [float(n)] + list(self.x) + list(self.f) + list(self._d))
+        h = np.diff(self.x)
+        inv_h = 1.0 / h[0] if np.allclose(h, h[0], rtol=1e-12, atol=0.0) else 0.0
+        return np.array(self._header(KIND_TABLE) + [float(n), inv_h] + list(self.x) + list(self.f)
+                        + list(self._d))
 
     def describe(self) -> dict:
         return {"type": "table", "name": self.name, "x": list(self.x), "f": list(self.f),

@@ -35,21 +35,29 @@ def packed_force(buf, off, x):
         return s * buf[off + 3] * x
     if kind == _KT:
         n = int(buf[off + 3])
-        xs = off + 4
+        inv_h = buf[off + 4]
+        xs = off + 5
         fs = xs + n
         ds = fs + n
         if x <= buf[xs]:
             return s * (buf[fs] + buf[ds] * (x - buf[xs]))
         if x >= buf[xs + n - 1]:
             return s * (buf[fs + n - 1] + buf[ds + n - 1] * (x - buf[xs + n - 1]))
-        lo = 0
-        hi = n - 1
-        while hi - lo > 1:  # bisection: buf[xs+lo] <= x < buf[xs+hi]
-            mid = (lo + hi) >> 1
-            if buf[xs + mid] <= x:
-                lo = mid
-            else:
-                hi = mid
+        if inv_h > 0.0:  # uniform abscissa: direct index, then guard against rounding at a knot
+            lo = min(int((x - buf[xs]) * inv_h), n - 2)
+            if x < buf[xs + lo]:
+                lo -= 1
+            elif x >= buf[xs + lo + 1] and lo < n - 2:
+                lo += 1
+        else:
+            lo = 0
+            hi = n - 1
+            while hi - lo > 1:  # bisection: buf[xs+lo] <= x < buf[xs+hi]
+                mid = (lo + hi) >> 1
+                if buf[xs + mid] <= x:
+                    lo = mid
+                else:
+                    hi = mid
         x0 = buf[xs + lo]
         h = buf[xs + lo + 1] - x0
         t = (x - x0) / h
@@ -193,23 +201,36 @@ def quarter_car_rk4(leg, qp, dt, zr, zrd, x0, out):
 # (y_* are half-tracks [m]; phi positive lifts the left side).
 
 @njit(cache=True, inline="always")
-def _hc_acc(legL, layL, legR, layR, hp, fs0, zs, ps, zu, pu, vzs, vps, vzu, vpu, zl, zld, zrr, zrrd):
-    ms, Is, mu, Iu, kt, ct = hp[0], hp[1], hp[2], hp[3], hp[4], hp[5]
-    ys, yd, yt, karb, s0, d0 = hp[7], hp[8], hp[9], hp[10], hp[11], hp[12]
+def _leg_force_flat(leg, lay, travel, velocity):
+    """Elastic and damper force of a leg, written out for the RK4 loops (one level of inlining compiles to
+    about 2x faster code than nesting leg_elastic/leg_damper; measured)."""
+    e = packed_force(leg, lay[3], lay[0] + travel)
+    if travel > lay[1]:
+        e += _stop_force(leg, lay[5], travel - lay[1])
+    if -travel > lay[2]:
+        e -= _stop_force(leg, lay[6], -travel - lay[2])
+    return e, packed_force(leg, lay[4], velocity)
+
+
+@njit(cache=True)
+def _hc_acc(legL, layL, legR, layR, c, fs0, zs, ps, zu, pu, vzs, vps, vzu, vpu, zl, zld, zrr, zrrd):
+    """Accelerations and forces of the half car; c = (m_s, I_s, m_u, I_u, k_t, c_t, liftoff, y_s, y_d,
+    y_t, k_arb, travel0, tyre deflection0)."""
+    ms, Is, mu, Iu, kt, ct, lift, ys, yd, yt, karb, s0, d0 = c
     # travel at the spring seats and velocity at the damper mounts (eq. 9-10), compression positive
     sL = s0 + (zu + ys * pu) - (zs + ys * ps)
     sR = s0 + (zu - ys * pu) - (zs - ys * ps)
     wL = (vzu + yd * vpu) - (vzs + yd * vps)
     wR = (vzu - yd * vpu) - (vzs - yd * vps)
     farb = karb * (sL - sR)
-    eL = leg_elastic(legL, layL, sL) + farb
-    eR = leg_elastic(legR, layR, sR) - farb
-    dL = leg_damper(legL, layL, wL)
-    dR = leg_damper(legR, layR, wR)
+    eL, dL = _leg_force_flat(legL, layL, sL, wL)
+    eR, dR = _leg_force_flat(legR, layR, sR, wR)
+    eL += farb
+    eR -= farb
     # tyres (eq. 11-12) at the wheel track
     tL = kt * (d0 + zl - (zu + yt * pu)) + ct * (zld - (vzu + yt * vpu))
     tR = kt * (d0 + zrr - (zu - yt * pu)) + ct * (zrrd - (vzu - yt * vpu))
-    if hp[6] != 0.0:
+    if lift:
         if tL < 0.0:
             tL = 0.0
         if tR < 0.0:
@@ -228,60 +249,60 @@ def half_car_rk4(legL, legR, hp, dt, zl, zld, zrr, zrrd, x0, out):
     F_susp_L, F_susp_R, F_tyre_L, F_tyre_R. Returns the index of the first non-finite sample or -1."""
     layL = leg_layout(legL)
     layR = leg_layout(legR)
+    c = (hp[0], hp[1], hp[2], hp[3], hp[4], hp[5], hp[6] != 0.0, hp[7], hp[8], hp[9], hp[10], hp[11], hp[12])
     fs0 = leg_elastic(legL, layL, hp[11])
     n = (zl.size - 1) // 2
-    x = np.empty(8)
-    for i in range(8):
-        x[i] = x0[i]
-    xs = np.empty(8)
-    k1 = np.empty(8)
-    k2 = np.empty(8)
-    k3 = np.empty(8)
-    k4 = np.empty(8)
+    z0, z1, z2, z3, v0, v1, v2, v3 = x0[0], x0[1], x0[2], x0[3], x0[4], x0[5], x0[6], x0[7]
     h = 0.5 * dt
     for k in range(n + 1):
         j = 2 * k
-        r = _hc_acc(legL, layL, legR, layR, hp, fs0, x[0], x[1], x[2], x[3], x[4], x[5], x[6], x[7],
-                    zl[j], zld[j], zrr[j], zrrd[j])
-        for i in range(4):
-            k1[i] = x[4 + i]
-            k1[4 + i] = r[i]
-        for i in range(8):
-            out[i, k] = x[i]
-        for i in range(4):
-            out[8 + i, k] = r[i]
-            out[12 + i, k] = r[4 + i]
-        ok = True
-        for i in range(8):
-            if not math.isfinite(x[i]):
-                ok = False
-        if not ok or not (math.isfinite(r[0]) and math.isfinite(r[1])):
+        a0, a1, a2, a3, fl, fr, tl, tr = _hc_acc(legL, layL, legR, layR, c, fs0, z0, z1, z2, z3, v0, v1, v2, v3,
+                                                 zl[j], zld[j], zrr[j], zrrd[j])
+        out[0, k] = z0
+        out[1, k] = z1
+        out[2, k] = z2
+        out[3, k] = z3
+        out[4, k] = v0
+        out[5, k] = v1
+        out[6, k] = v2
+        out[7, k] = v3
+        out[8, k] = a0
+        out[9, k] = a1
+        out[10, k] = a2
+        out[11, k] = a3
+        out[12, k] = fl
+        out[13, k] = fr
+        out[14, k] = tl
+        out[15, k] = tr
+        if not (math.isfinite(z0) and math.isfinite(z1) and math.isfinite(z2) and math.isfinite(z3)
+                and math.isfinite(a0) and math.isfinite(a1)):
             return k
         if k == n:
             break
-        for i in range(8):
-            xs[i] = x[i] + h * k1[i]
-        r = _hc_acc(legL, layL, legR, layR, hp, fs0, xs[0], xs[1], xs[2], xs[3], xs[4], xs[5], xs[6], xs[7],
-                    zl[j + 1], zld[j + 1], zrr[j + 1], zrrd[j + 1])
-        for i in range(4):
-            k2[i] = xs[4 + i]
-            k2[4 + i] = r[i]
-        for i in range(8):
-            xs[i] = x[i] + h * k2[i]
-        r = _hc_acc(legL, layL, legR, layR, hp, fs0, xs[0], xs[1], xs[2], xs[3], xs[4], xs[5], xs[6], xs[7],
-                    zl[j + 1], zld[j + 1], zrr[j + 1], zrrd[j + 1])
-        for i in range(4):
-            k3[i] = xs[4 + i]
-            k3[4 + i] = r[i]
-        for i in range(8):
-            xs[i] = x[i] + dt * k3[i]
-        r = _hc_acc(legL, layL, legR, layR, hp, fs0, xs[0], xs[1], xs[2], xs[3], xs[4], xs[5], xs[6], xs[7],
-                    zl[j + 2], zld[j + 2], zrr[j + 2], zrrd[j + 2])
-        for i in range(4):
-            k4[i] = xs[4 + i]
-            k4[4 + i] = r[i]
-        for i in range(8):
-            x[i] += dt / 6.0 * (k1[i] + 2.0 * k2[i] + 2.0 * k3[i] + k4[i])
+        # stage 2
+        w0, w1, w2, w3 = v0 + h * a0, v1 + h * a1, v2 + h * a2, v3 + h * a3
+        b0, b1, b2, b3, _, _, _, _ = _hc_acc(legL, layL, legR, layR, c, fs0, z0 + h * v0, z1 + h * v1,
+                                             z2 + h * v2, z3 + h * v3, w0, w1, w2, w3,
+                                             zl[j + 1], zld[j + 1], zrr[j + 1], zrrd[j + 1])
+        # stage 3
+        u0, u1, u2, u3 = v0 + h * b0, v1 + h * b1, v2 + h * b2, v3 + h * b3
+        c0, c1, c2, c3, _, _, _, _ = _hc_acc(legL, layL, legR, layR, c, fs0, z0 + h * w0, z1 + h * w1,
+                                             z2 + h * w2, z3 + h * w3, u0, u1, u2, u3,
+                                             zl[j + 1], zld[j + 1], zrr[j + 1], zrrd[j + 1])
+        # stage 4
+        q0, q1, q2, q3 = v0 + dt * c0, v1 + dt * c1, v2 + dt * c2, v3 + dt * c3
+        d0, d1, d2, d3, _, _, _, _ = _hc_acc(legL, layL, legR, layR, c, fs0, z0 + dt * u0, z1 + dt * u1,
+                                             z2 + dt * u2, z3 + dt * u3, q0, q1, q2, q3,
+                                             zl[j + 2], zld[j + 2], zrr[j + 2], zrrd[j + 2])
+        g = dt / 6.0
+        z0 += g * (v0 + 2.0 * w0 + 2.0 * u0 + q0)
+        z1 += g * (v1 + 2.0 * w1 + 2.0 * u1 + q1)
+        z2 += g * (v2 + 2.0 * w2 + 2.0 * u2 + q2)
+        z3 += g * (v3 + 2.0 * w3 + 2.0 * u3 + q3)
+        v0 += g * (a0 + 2.0 * b0 + 2.0 * c0 + d0)
+        v1 += g * (a1 + 2.0 * b1 + 2.0 * c1 + d1)
+        v2 += g * (a2 + 2.0 * b2 + 2.0 * c2 + d2)
+        v3 += g * (a3 + 2.0 * b3 + 2.0 * c3 + d3)
     return -1
 
 

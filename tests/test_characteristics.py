@@ -111,12 +111,16 @@ def _all_characteristics(vehicle):
     yield vehicle.front.damper_nonlinear
     yield vehicle.front.damper_nonlinear.with_scale(0.8, 1.25)
     yield vehicle.rear.bump_stop.shape
+    yield Table((0.0, 0.05, 0.1, 0.15, 0.2), (0.0, 900.0, 2000.0, 3500.0, 6000.0))  # uniform: direct index
+    yield Table((0.0, 0.03, 0.1, 0.22), (0.0, 500.0, 2000.0, 6000.0))  # non-uniform: bisection
 
 
 def test_compiled_evaluation_matches_python(vehicle):
     rng = np.random.default_rng(1)
     for c in _all_characteristics(vehicle):
-        x = np.concatenate([rng.uniform(-0.4, 0.4, 500), rng.uniform(-3.0, 3.0, 500), [0.0, -0.0]])
+        knots = np.asarray(getattr(c, "x", ()))
+        x = np.concatenate([rng.uniform(-0.4, 0.4, 500), rng.uniform(-3.0, 3.0, 500), [0.0, -0.0], knots,
+                            np.nextafter(knots, -np.inf), np.nextafter(knots, np.inf)])
         want = np.array([c.force(float(xi)) for xi in x])
         got = kernels.packed_force_array(c.pack(), x)
         np.testing.assert_allclose(got, want, rtol=1e-12, atol=1e-9)

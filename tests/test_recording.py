@@ -7,6 +7,7 @@ exact prefix of the run), a real SIGKILL of a writing process, and behaviour on 
 
 from __future__ import annotations
 
+import dataclasses
 import json
 import os
 import signal
@@ -70,6 +71,8 @@ def _assert_same_run(back, record, n=None):
 @pytest.mark.parametrize("how", ["streamed", "one_shot"])
 def test_round_trip_is_exact(tmp_path, how):
     record = synthetic_record("linear optimum", duration=6.0, sample_dt=0.005)
+    # signals in an order of their own (not the header's): the order is part of the record
+    record = dataclasses.replace(record, signals=dict(reversed(list(record.signals.items()))))
     path = tmp_path / "run.mcap"
     if how == "streamed":
         _stream(record, path)
@@ -149,7 +152,7 @@ def test_metadata_records_describe_the_run(tmp_path):
                               check=True).stdout.strip()
     except (OSError, subprocess.CalledProcessError):
         head = "unknown"
-    assert prov["git_commit"] == head
+    assert prov["git_commit"] == head and prov["git_dirty"] in ("true", "false", "unknown")
     assert run["manoeuvre"] == "iso3888_1_dlc" and run["suspension"] == "baseline"
     assert run["seed"] == "7" and run["note"] == "synthetic run for tests"
     assert json.loads(run["config"]) == record.header.metadata["config"]
