@@ -394,21 +394,29 @@ def _frame_transforms_layout() -> list:
 
 @cache
 def provenance() -> dict[str, str]:
-    """Software version (installed ``suspopt`` distribution, else "unknown") and git commit of the source
-    tree this module was loaded from (else "unknown"), computed once per process."""
+    """Software version (installed ``suspopt`` distribution, else "unknown"), and the git commit of the
+    source tree this module was loaded from with whether tracked files differ from it ("unknown" when the
+    code does not run from a git checkout of this project); computed once per process."""
     from importlib.metadata import PackageNotFoundError, version
 
     try:
         ver = version("suspopt")
     except PackageNotFoundError:
         ver = "unknown"
+    root = Path(__file__).resolve().parents[1]
+    commit, dirty = "unknown", "unknown"
     try:
-        out = subprocess.run(["git", "rev-parse", "HEAD"], cwd=Path(__file__).resolve().parent,
-                             capture_output=True, text=True, timeout=10, check=True)
-        commit = out.stdout.strip() or "unknown"
+        def git(*args: str) -> str:
+            return subprocess.run(["git", *args], cwd=root, capture_output=True, text=True, timeout=10,
+                                  check=True).stdout.strip()
+
+        # an installed copy inside some other repository must not report that repository's commit
+        if Path(git("rev-parse", "--show-toplevel")).resolve() == root:
+            commit = git("rev-parse", "HEAD")
+            dirty = "true" if git("status", "--porcelain", "--untracked-files=no") else "false"
     except (OSError, subprocess.SubprocessError):
-        commit = "unknown"
-    return {"software_version": ver, "git_commit": commit}
+        pass
+    return {"software_version": ver, "git_commit": commit, "git_dirty": dirty}
 
 
 # --------------------------------------------------------------------------------------------------------
@@ -605,7 +613,8 @@ class McapRecorder:
         self._register(TOPIC_STATE, SCHEMA_STATE,
                        _signals_schema(SCHEMA_STATE, "Vehicle state at one sample", self._state_names,
                                        widths, units),
-                       {"units": json.dumps({k: unit_meta[k] for k in ["t", *self._state_names]})})
+                       {"units": json.dumps({k: unit_meta[k] for k in ["t", *self._state_names]}),
+                        "signals": json.dumps(list(signals))})
         layouts = [_signals_layout(self._state_names, widths)]
         if self._driver_names:
             self._register(TOPIC_DRIVER, SCHEMA_DRIVER,
@@ -899,7 +908,10 @@ def _assemble(contents: _Contents) -> RunRecord:
     if has_driver:
         _, driver = _signal_columns(driver_msgs, TOPIC_DRIVER, json.loads(contents.channels[TOPIC_DRIVER][1].data))
         signals.update(driver)
-    order = [k for k in header.units if k in signals] + [k for k in signals if k not in header.units]
+    # the simulation's order of signals (the channel metadata keeps it; else the header's unit order)
+    stored = contents.channels[TOPIC_STATE][0].metadata.get("signals")
+    order = json.loads(stored) if stored else list(header.units)
+    order = [k for k in order if k in signals] + [k for k in signals if k not in order]
     signals = {k: signals[k] for k in order}
     poses = _poses(tf_msgs)
 
