@@ -37,10 +37,14 @@ still need a lens there, and ``suspopt replay`` (``pipeline.replay``) builds the
 these files directly, with plots and a blueprint that a generic converter cannot know. Non-finite floats
 are written as JSON ``null`` and read back as NaN (JSON has no NaN).
 
-Cost: Python formats a float in about 0.4 us on the project's machine, ~75 floats per sample, which would
-cost as much as the simulation itself at 200 Hz. So the per-sample messages of a block are rendered at
-once by Arrow's C++ cast (float64 -> shortest round-trip string) and string join (:class:`_RowFormat`),
-and read back with Arrow's JSON reader; ``benchmarks/recording_cost.py`` measures the cost.
+Cost: Python formats a float in about 0.4 us on the project's 2-core machine and a sample has 75 floats,
+which alone would cost a third of a 1 kHz simulation recorded at 200 Hz. So the per-sample messages of a
+block are rendered at once by Arrow's C++ cast (float64 -> shortest round-trip text) and string join
+(:class:`_RowFormat`), and read back with Arrow's JSON reader. What remains is mcap's pure-Python
+per-message writing (about 3 us per message, three messages per sample) and the chunk flushes: streaming
+costs about 28 us per sample with lz4 chunks (the default; zstd files are 40 % smaller and about 5 us per
+sample dearer), i.e. about 8 % of a 35 us/step simulation recorded at 100 Hz and 16 % at 200 Hz.
+``benchmarks/recording_cost.py`` measures it.
 
 Crash safety: the writer flushes the chunk in progress to the file at least every ``flush_interval`` of
 simulated time (default: every appended block), so a killed run loses at most that much plus the block
@@ -434,6 +438,7 @@ class McapRecorder:
     chunk_size: bytes of messages per compressed chunk before it is written out [B].
     flush_interval: the chunk in progress is written out once it holds this much simulated time [s];
         0 flushes after every appended block. A killed run loses at most this plus one block.
+    compression: of the chunks, "lz4" (fast), "zstd" (smaller) or "none".
     """
 
     def __init__(self, path: str | Path, *, chunk_size: int = 256 * 1024, flush_interval: float = 0.0,

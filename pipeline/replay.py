@@ -181,14 +181,32 @@ def _log_course(rec: rr.RecordingStream, runs: Sequence[ReplayRun]) -> None:
                                                               colors=[[230, 230, 230]], radii=0.03), static=True)
 
 
+def _rotate_inverse(q: np.ndarray, v: np.ndarray) -> np.ndarray:
+    """Rotate vectors v (..., 3) by the inverse of unit quaternions q (..., 4), x y z w."""
+    u, w = -q[..., :3], q[..., 3:]
+    tt = 2.0 * np.cross(u, v)
+    return v + w * tt + np.cross(u, tt)
+
+
+def _box_centre(r: RunRecord) -> list[float]:
+    """Centre of the drawn body box in the body frame [m]: the header gives only the box size, so place it
+    over the middle of the wheelbase with its floor at wheel-centre height, as at the first sample."""
+    if not len(r.t):
+        return [0.0, 0.0, 0.0]
+    body = r.body_pose[0]
+    wheels = _rotate_inverse(body[3:], r.wheel_poses[0, :, :3] - body[:3])     # wheel centres, body frame
+    floor = r.header.wheel_radius - body[2]          # wheel-centre height above z = 0, in the body frame
+    return [float(wheels[:, 0].mean()), 0.0, float(floor + r.header.vehicle_box[2] / 2)]
+
+
 def _log_run_scene(rec: rr.RecordingStream, run: ReplayRun, overlaid: bool) -> None:
     r, h = run.record, run.record.header
     base = f"world/runs/{run.name}"
     times = _time_column(r)
     length, width, height = h.vehicle_box
-    # the body box is drawn centred on the body frame (the header gives only its size)
     rec.log(f"{base}/body/box", rr.Boxes3D(
-        half_sizes=[[length / 2, width / 2, height / 2]], colors=[[*run.color, 255]], labels=[run.label],
+        centers=[_box_centre(r)], half_sizes=[[length / 2, width / 2, height / 2]],
+        colors=[[*run.color, 255]], labels=[run.label],
         fill_mode=FillMode.TransparentFillMajorWireframe if overlaid else FillMode.Solid),
         static=True)
     rec.send_columns(f"{base}/body", indexes=[times],

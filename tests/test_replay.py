@@ -115,6 +115,13 @@ def test_blueprint_lays_out_scene_and_plots(three_runs, tmp_path):
     assert {"/world", "/world/road", "/world/course/iso3888_1_dlc/cones",
             "/world/course/iso3888_1_dlc/reference_path", "/world/runs/baseline/body/box",
             "/world/runs/baseline/wheels/RR/tyre", "/world/runs/linear_optimum/driven_path"} <= entities
+    # the body box (only its size is recorded) sits over the wheelbase with its floor at wheel-centre height
+    record = read_recording(three_runs[0])
+    centre = np.asarray(_static(out, "/world/runs/baseline/body/box", "Boxes3D:centers")[0])
+    wheel_x = record.wheel_poses[0, :, 0] - record.body_pose[0, 0]            # the van starts level along x
+    assert centre[0] == pytest.approx(wheel_x.mean(), abs=0.02) and centre[1] == 0.0
+    floor = record.body_pose[0, 2] + centre[2] - record.header.vehicle_box[2] / 2
+    assert floor == pytest.approx(record.header.wheel_radius, abs=1e-3)
     # one course for runs on the same manoeuvre; the two runs are overlaid, not merged
     assert not any(e.startswith("/world/course/iso3888_1_dlc_") for e in entities)
     assert "/plots/roll/linear_optimum" in entities and "/plots/roll/nonlinear_optimum" not in entities
