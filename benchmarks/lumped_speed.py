@@ -70,7 +70,7 @@ def main():
                                                               atol=1e-12 * rtol / 1e-10)
             half = model == "half"
             sim_rate = rate(sim)
-            obj_rate = rate(lambda: metrics(sim(), half))
+            obj_rate = rate(lambda sim=sim, half=half: metrics(sim(), half))
             t0 = time.perf_counter()
             ref(1e-6)
             t_base = time.perf_counter() - t0

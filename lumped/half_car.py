@@ -249,6 +249,11 @@ def _check_inputs(left: TrackInput, right: TrackInput):
         raise ValueError("left and right road inputs must have the same time step and length")
 
 
+def _info(p: HalfCarParams) -> dict:
+    return {"model": "half_car", "static_travel": p.static_travel,
+            "static_tyre_force": p.tyre_stiffness * p.static_tyre_deflection}
+
+
 def _response(p: HalfCarParams, left: TrackInput, right: TrackInput, out: np.ndarray) -> TimeResponse:
     """out: (16, n+1) rows STATE, a_s, alpha_s, a_u, alpha_u, F_susp_L/R, F_tyre_L/R."""
     s0, ys = p.static_travel, p.spring_half_track
@@ -263,7 +268,7 @@ def _response(p: HalfCarParams, left: TrackInput, right: TrackInput, out: np.nda
     sig["travel_R"] = s0 + (zu - ys * pu) - (zs - ys * ps)
     sig["in_contact_L"] = (sig["F_tyre_L"] > 0.0).astype(float)
     sig["in_contact_R"] = (sig["F_tyre_R"] > 0.0).astype(float)
-    return TimeResponse(left.t, sig, UNITS, {"model": "half_car", "static_travel": s0})
+    return TimeResponse(left.t, sig, UNITS, _info(p))
 
 
 def _output_map(p: HalfCarParams, ss: StateSpace):
@@ -317,7 +322,7 @@ def _linear_response(p: HalfCarParams, left: TrackInput, right: TrackInput) -> T
                in_contact_R=np.ones_like(ftr))
     lazy = {name: (lambda row=row: output_rows(Cy, Dy, y0, X, U0, (row,))[0])
             for row, name in enumerate(("a_s", "alpha_s", "a_u", "alpha_u", "F_susp_L", "F_susp_R"), start=8)}
-    return TimeResponse(left.t, sig, UNITS, {"model": "half_car", "static_travel": p.static_travel}, lazy)
+    return TimeResponse(left.t, sig, UNITS, _info(p), lazy)
 
 
 def simulate(p: HalfCarParams, left: TrackInput, right: TrackInput, x0=None) -> TimeResponse:

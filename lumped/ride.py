@@ -1,0 +1,113 @@
+"""Ride and road-holding metrics of a lumped-model run, and a one-call ride simulation.
+
+The metrics are evaluated after the transient cut (paper, step 1a):
+
+* ISO 2631-1 Wk-weighted body acceleration (r.m.s., VDV, MTVV, crest factor, comfort reaction) --
+  the paper's comfort measure (eq. 28, I1);
+* tyre force change max - min (the paper's road-holding measure, eq. 29) and the dynamic load
+  coefficient (r.m.s. of the dynamic tyre force over the static load);
+* suspension travel range, and for the half car the r.m.s. body roll angle (eq. 30) and the
+  We-weighted roll acceleration.
+"""
+
+from __future__ import annotations
+
+from dataclasses import asdict, dataclass
+
+import numpy as np
+
+from . import half_car, inputs, iso2631, quarter_car
+from .response import TimeResponse
+from .roads import ISO8608Road, road_from_dict
+from .vehicle import Vehicle, load_vehicle
+
+
+@dataclass(frozen=True)
+class RideMetrics:
+    """Scalar ride metrics of one run (SI units; roll in rad)."""
+
+    model: str
+    duration: float  # s, evaluated part
+    a_w: float  # m/s^2, Wk-weighted r.m.s. body acceleration
+    vdv: float  # m/s^1.75
+    mtvv: float  # m/s^2
+    crest_factor: float  # -
+    comfort: str  # ISO 2631-1 Annex C reaction for a_w
+    tyre_force_change: float  # N, max - min of the tyre force (worst wheel)
+    dynamic_load_coefficient: float  # -, r.m.s.(F_tyre - static) / static (worst wheel)
+    min_tyre_force: float  # N
+    travel_range: float  # m, max - min suspension travel (worst side)
+    roll_rms: float | None = None  # rad (half car)
+    roll_acc_weighted: float | None = None  # rad/s^2, We-weighted r.m.s. roll acceleration (half car)
+
+    def to_dict(self) -> dict:
+        return asdict(self)
+
+
+def ride_metrics(r: TimeResponse, t_cut: float) -> RideMetrics:
+    """Metrics of a quarter- or half-car response after cutting the first ``t_cut`` seconds [s].
+
+    The weighting filters run over the whole record and the cut is applied to their output, so the
+    filters' own start-up transient falls inside the cut too.
+    """
+    fs = r.fs
+    ev = iso2631.evaluate(r["a_s"], fs, "Wk", t_cut=t_cut)
+    c = r.cut(t_cut)
+    static = r.info["static_tyre_force"]
+    if r.info.get("model") == "half_car":
+        tyres = [c["F_tyre_L"], c["F_tyre_R"]]
+        travels = [c["travel_L"], c["travel_R"]]
+        roll_rms = float(np.sqrt(np.mean(c["phi_s"] ** 2)))
+        roll_acc = iso2631.weighted_rms(r["alpha_s"], fs, "We", t_cut=t_cut)
+    else:
+        tyres = [c["F_tyre"]]
+        travels = [c["travel"]]
+        roll_rms = roll_acc = None
+    return RideMetrics(
+        model=str(r.info.get("model")), duration=float(c.t[-1] - c.t[0]), a_w=ev.a_w, vdv=ev.vdv, mtvv=ev.mtvv,
+        crest_factor=ev.crest_factor, comfort=iso2631.comfort_reaction(ev.a_w),
+        tyre_force_change=max(float(np.ptp(f)) for f in tyres),
+        dynamic_load_coefficient=max(float(np.sqrt(np.mean((f - static) ** 2)) / static) for f in tyres),
+        min_tyre_force=min(float(np.min(f)) for f in tyres),
+        travel_range=max(float(np.ptp(s)) for s in travels),
+        roll_rms=roll_rms, roll_acc_weighted=roll_acc)
+
+
+def default_road(vehicle: Vehicle, length: float = 400.0, seed: int = 1):
+    """ISO 8608 class C road ("average"), correlated left/right over the rear track."""
+    return ISO8608Road("C", length, seed, track_width=vehicle.geometry.track_rear, name="iso8608_C")
+
+
+def simulate_ride(model: str = "quarter", spring: str = "linear", damper: str = "linear",
+                  road: dict | object | None = None, speed: float = 15.0, duration: float = 20.0,
+                  dt: float = 1e-3, t_cut: float = 3.0, seed: int = 1, vehicle: Vehicle | None = None,
+                  envelope: bool = True) -> tuple[TimeResponse, RideMetrics]:
+    """Simulate the front quarter car (``model="quarter"``) or the rear half car (``"half"``) of the
+    vehicle at constant ``speed`` [m/s] for ``duration`` [s] and return the response and its metrics.
+
+    ``road`` is a road object, a road table (see :func:`lumped.roads.road_from_dict`) or None for the
+    default ISO 8608 class C road. ``envelope`` averages the road over the static tyre contact length.
+    """
+    vehicle = vehicle or load_vehicle()
+    for name, value in (("speed", speed), ("duration", duration), ("dt", dt)):
+        if not (isinstance(value, (int, float)) and np.isfinite(value) and value > 0):
+            raise ValueError(f"{name} must be a positive number, got {value!r}")
+    if not (0.0 <= t_cut < duration):
+        raise ValueError(f"the transient cut t_cut = {t_cut} s must be >= 0 and shorter than the run ({duration} s)")
+    if road is None:
+        road = default_road(vehicle, length=speed * duration + 20.0, seed=seed)
+    elif isinstance(road, dict):
+        road = road_from_dict(road, context={"track_width": vehicle.geometry.track_rear})
+    if model == "quarter":
+        env = vehicle.tyre_contact_length("front") if envelope else 0.0
+        p = quarter_car.QuarterCarParams.from_vehicle(vehicle, spring, damper)
+        r = quarter_car.simulate(p, inputs.from_road(road, speed, duration, dt, "left", envelope_length=env))
+    elif model == "half":
+        env = vehicle.tyre_contact_length("rear") if envelope else 0.0
+        p = half_car.HalfCarParams.from_vehicle(vehicle, spring, damper)
+        left = inputs.from_road(road, speed, duration, dt, "left", envelope_length=env)
+        right = inputs.from_road(road, speed, duration, dt, "right", envelope_length=env)
+        r = half_car.simulate(p, left, right)
+    else:
+        raise ValueError(f"model must be 'quarter' or 'half', got {model!r}")
+    return r, ride_metrics(r, t_cut)
