@@ -135,8 +135,9 @@ def _jsonable(obj):
 
 
 def _dumps(obj) -> bytes:
-    # Python's json writes floats with repr, which round-trips exactly
-    return json.dumps(_jsonable(obj), allow_nan=False, separators=(",", ":")).encode()
+    # Python's json writes floats with repr, which round-trips exactly; objects JSON does not know (a Path,
+    # an enum) are stored as their text
+    return json.dumps(_jsonable(obj), allow_nan=False, separators=(",", ":"), default=str).encode()
 
 
 def _number(description: str) -> dict:
@@ -459,6 +460,7 @@ class McapRecorder:
         self._seq: dict[str, int] = {}
         self._state_names: list[str] = []
         self._driver_names: list[str] = []
+        self._widths: dict[str, int] = {}               # signal -> values per sample (0: a scalar)
         self._format: _RowFormat | None = None           # state [, driver], tf messages of one sample
         self._sample_channels: list[int] = []
         self._n_written = 0
@@ -533,11 +535,9 @@ class McapRecorder:
         if ns[0] < 0 or (self._last_t is not None and t[0] <= self._last_t) or np.any(np.diff(t) <= 0):
             raise ValueError(f"sample times must be >= 0 and increasing; block starts at t = {t[0]!r} s")
 
-        columns = [t[:, None]] + [np.asarray(block.signals[k], dtype=np.float64).reshape(n, -1)
-                                  for k in self._state_names]
+        columns = [t[:, None]] + [self._column(block.signals, k, n) for k in self._state_names]
         if self._driver_names:
-            columns += [t[:, None]] + [np.asarray(block.signals[k], dtype=np.float64).reshape(n, -1)
-                                       for k in self._driver_names]
+            columns += [t[:, None]] + [self._column(block.signals, k, n) for k in self._driver_names]
         columns += [body, wheels.reshape(n, -1)]
         sec, nsec = np.divmod(ns, _NS_PER_S)
         messages = iter(self._format.render(np.concatenate(columns, axis=1),
@@ -612,6 +612,7 @@ class McapRecorder:
             if len(shape) not in (1, 2) or shape[0] != n:
                 raise ValueError(f"signal {name!r} must have shape ({n},) or ({n}, k), got {shape}")
             widths[name] = shape[1] if len(shape) == 2 else 0
+        self._widths = widths
         self._driver_names = [k for k in signals if k in DRIVER_SIGNALS]
         self._state_names = [k for k in signals if k not in DRIVER_SIGNALS]
         unit_meta = {"t": "s", **{k: units.get(k, SIGNALS.get(k, ("-",))[0]) for k in signals}}
@@ -631,6 +632,13 @@ class McapRecorder:
         self._format = _RowFormat(layouts)
         self._sample_channels = [self._channels[TOPIC_STATE]] + (
             [self._channels[TOPIC_DRIVER]] if self._driver_names else []) + [self._channels[TOPIC_TF]]
+
+    def _column(self, signals: Mapping[str, np.ndarray], name: str, n: int) -> np.ndarray:
+        arr = np.asarray(signals[name], dtype=np.float64)
+        shape = (n, self._widths[name]) if self._widths[name] else (n,)
+        if arr.shape != shape:
+            raise ValueError(f"signal {name!r} must have shape {shape} in this block, got {arr.shape}")
+        return arr.reshape(n, -1)
 
     def _flush(self) -> None:
         self._writer.flush()        # writes the chunk in progress and flushes the file object

@@ -330,3 +330,10 @@ def test_bad_blocks_are_rejected(tmp_path):
         del missing["roll"]
         with pytest.raises(ValueError, match="differ"):
             rec.append(RecordBlock(second.t + 1.0, missing, second.body_pose, second.wheel_poses))
+        reshaped = dict(second.signals, Fz=second.signals["Fz"].reshape(-1, 2))
+        with pytest.raises(ValueError, match="'Fz' must have shape"):
+            rec.append(RecordBlock(second.t + 1.0, reshaped, second.body_pose, second.wheel_poses))
+        rec.append(RecordBlock(second.t + 1.0, second.signals, second.body_pose, second.wheel_poses))
+    # the rejected blocks left no trace: the file holds the two good blocks
+    back = read_recording(tmp_path / "run.mcap")
+    assert np.array_equal(back.t, np.concatenate([second.t, second.t + 1.0]))
