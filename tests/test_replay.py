@@ -75,6 +75,9 @@ def test_saved_rrd_holds_every_run_with_the_mcap_values(three_runs, tmp_path, cl
 
     reader = RrdReader(out)
     assert len(reader.recordings()) == 1 and len(reader.blueprints()) == 1
+    # a complete file: the store index needs the footer that a finished sink writes
+    summary = reader.store().summary()
+    assert all(f"/plots/roll/{slug} rows=4001" in summary for slug in SLUGS)
     for path, label, slug in zip(three_runs, LABELS, SLUGS):
         record = read_recording(path)
         ns = sim_time_ns(record.t)
