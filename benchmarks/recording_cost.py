@@ -63,6 +63,12 @@ def fullcar_comparison(folder: Path, repeats: int) -> None:
         print(f"fullcar_bullet.run_manoeuvre{inspect.signature(run_manoeuvre)} takes no recorder: skipped\n")
         return
     manoeuvre = "iso3888_1_dlc"
+    try:
+        run_manoeuvre(manoeuvre)                  # warm-up, and a check that it runs with defaults
+    except TypeError as e:
+        print(f"fullcar_bullet.run_manoeuvre{inspect.signature(run_manoeuvre)} needs more than a manoeuvre "
+              f"name ({e}): skipped\n")
+        return
     plain = _median_time(lambda: run_manoeuvre(manoeuvre), repeats)
     recorded = _median_time(lambda: run_manoeuvre(manoeuvre, recorder=McapRecorder(folder / "dlc.mcap")), repeats)
     record = read_recording(folder / "dlc.mcap")
