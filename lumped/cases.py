@@ -1,0 +1,494 @@
+"""The paper's optimisation cases as data, and running them.
+
+A case file (``lumped/data/cases/*.toml``, strictly validated) names the model, the characteristic
+variants, the road, speed, duration, transient cut, the objective terms with their weights, the design
+variables (eq. 25 scale factors) with bounds and start point, and the optimiser. :func:`run_case` builds
+the lumped model from the vehicle description, simulates each design the optimiser asks for, evaluates
+the objective, and returns a :class:`CaseResult` with the optimum, the full history, the metrics of the
+start and optimum designs, and (on request) the objective landscape over two scale factors computed in
+one batched, parallel sweep.
+
+Design variables: ``spring`` and ``damper`` scale the whole characteristic; ``spring_compression``,
+``spring_extension``, ``damper_compression``, ``damper_extension`` scale one branch (non-symmetric
+characteristics, as the paper stresses). A case must not mix a whole-characteristic variable with a
+branch variable of the same element.
+"""
+
+from __future__ import annotations
+
+import math
+import time
+import tomllib
+from dataclasses import dataclass, field
+from importlib import resources
+from pathlib import Path
+
+import numpy as np
+
+from . import half_car, inputs, quarter_car
+from .errors import DataFileError, SimulationError
+from .objectives import Objective, ObjectiveContext, Term, body_acceleration, roll, tyre_force_change
+from .optimizer import METHODS, OptimisationResult, minimise
+from .ride import RideMetrics, ride_metrics
+from .roads import road_from_dict
+from .suspension_set import AxleSetting
+from .vehicle import Vehicle, load_vehicle
+
+SCHEMA = "suspopt.case/1"
+VARIABLES = ("spring", "damper", "spring_compression", "spring_extension", "damper_compression",
+             "damper_extension")
+_CASE_DIR = "data/cases"
+
+
+# ------------------------------------------------------------------------------------------------------
+# Case description
+
+@dataclass(frozen=True)
+class Case:
+    """One optimisation case (see the module docstring and the shipped files for the keys)."""
+
+    name: str
+    title: str
+    paper: str
+    model: str  # "quarter" | "half"
+    spring: str  # characteristic variants: "linear" | "nonlinear"
+    damper: str
+    road: dict
+    speed: float  # m/s
+    duration: float  # s
+    dt: float  # s
+    transient_cut: float  # s
+    tyre_envelope: bool
+    tyre_liftoff: bool
+    terms: tuple[Term, ...]
+    normalise: bool
+    variables: tuple[str, ...]
+    start: tuple[float, ...] | str  # numbers, or "previous" (the previous case's optimum)
+    lower: tuple[float, ...]
+    upper: tuple[float, ...]
+    method: str = "slsqp"
+    max_iterations: int = 100
+    tolerance: float = 1e-6
+    fd_step: float = 1e-4
+    seed: int = 0
+    reference: dict | None = None  # {"spring": variant, "damper": variant, "spring_scale", "damper_scale"}
+    previous: str | None = None  # name of the case whose optimum this case starts from / compares with
+    landscape: dict = field(default_factory=lambda: {"n": 40})
+    source: str = ""
+
+    def with_options(self, **changes) -> Case:
+        """A copy with some fields replaced (e.g. a shorter duration for a quick run)."""
+        from dataclasses import replace
+
+        return replace(self, **changes)
+
+
+def _fail(src, key, msg):
+    raise DataFileError(f"{src}: [{key}] {msg}")
+
+
+def _keys(src, t, where, required, optional=()):
+    if not isinstance(t, dict):
+        _fail(src, where, "must be a table")
+    unknown = sorted(set(t) - set(required) - set(optional))
+    if unknown:
+        _fail(src, where, f"unknown key(s) {', '.join(unknown)}; allowed: {', '.join(sorted({*required, *optional}))}")
+    missing = sorted(set(required) - set(t))
+    if missing:
+        _fail(src, where, f"missing key(s) {', '.join(missing)}")
+
+
+def _num(src, t, key, where, lo=-math.inf, hi=math.inf, integer=False):
+    v = t[key]
+    if isinstance(v, bool) or not isinstance(v, (int, float)) or (integer and not isinstance(v, int)):
+        _fail(src, f"{where}.{key}", f"must be {'an integer' if integer else 'a number'}, got {v!r}")
+    if not (math.isfinite(v) and lo <= v <= hi):
+        _fail(src, f"{where}.{key}", f"must be finite and in [{lo}, {hi}], got {v!r}")
+    return v if integer else float(v)
+
+
+def _choice(src, t, key, where, options):
+    v = t[key]
+    if v not in options:
+        _fail(src, f"{where}.{key}", f"must be one of {', '.join(map(str, options))}, got {v!r}")
+    return v
+
+
+def case_from_dict(d: dict, source: str = "case") -> Case:
+    """Validate a case table (the parsed TOML) and build a :class:`Case`."""
+    src = source
+    _keys(src, d, "top level", {"schema", "name", "title", "model", "spring", "damper", "road", "simulation",
+                                "objective", "design", "optimiser"},
+          {"paper", "reference", "previous", "landscape"})
+    if d["schema"] != SCHEMA:
+        _fail(src, "schema", f"expected '{SCHEMA}', got {d['schema']!r}")
+    for k in ("name", "title"):
+        if not isinstance(d[k], str) or not d[k]:
+            _fail(src, k, "must be a non-empty string")
+    model = _choice(src, d, "model", "top level", ("quarter", "half"))
+    spring = _choice(src, d, "spring", "top level", ("linear", "nonlinear"))
+    damper = _choice(src, d, "damper", "top level", ("linear", "nonlinear"))
+    if not isinstance(d["road"], dict) or "type" not in d["road"]:
+        _fail(src, "road", "must be a road table with a 'type' (see lumped.roads.road_from_dict)")
+    sim = d["simulation"]
+    _keys(src, sim, "simulation", {"speed", "duration", "dt", "transient_cut"}, {"tyre_envelope", "tyre_liftoff"})
+    speed = _num(src, sim, "speed", "simulation", 0.1, 100.0)
+    duration = _num(src, sim, "duration", "simulation", 0.1, 3600.0)
+    dt = _num(src, sim, "dt", "simulation", 1e-5, 0.01)
+    cut = _num(src, sim, "transient_cut", "simulation", 0.0, duration)
+    if cut >= duration:
+        _fail(src, "simulation.transient_cut", f"must be shorter than the duration ({duration} s)")
+    for k in ("tyre_envelope", "tyre_liftoff"):
+        if k in sim and not isinstance(sim[k], bool):
+            _fail(src, f"simulation.{k}", "must be true or false")
+    obj = d["objective"]
+    _keys(src, obj, "objective", {"terms"}, {"normalise"})
+    if not isinstance(obj["terms"], list) or not obj["terms"]:
+        _fail(src, "objective.terms", "must be a non-empty list of { name, weight[, options] } tables")
+    terms = []
+    for i, t in enumerate(obj["terms"]):
+        where = f"objective.terms[{i}]"
+        _keys(src, t, where, {"name", "weight"}, {"options"})
+        try:
+            terms.append(Term(t["name"], _num(src, t, "weight", where, 0.0), dict(t.get("options", {}))))
+        except ValueError as e:
+            if isinstance(e, DataFileError):
+                raise
+            _fail(src, where, str(e))
+    if all(t.weight == 0.0 for t in terms):
+        _fail(src, "objective.terms", "all weights are zero: there is nothing to minimise")
+    normalise = obj.get("normalise", True)
+    if not isinstance(normalise, bool):
+        _fail(src, "objective.normalise", "must be true or false")
+    des = d["design"]
+    _keys(src, des, "design", {"variables", "start", "lower", "upper"})
+    variables = des["variables"]
+    if not isinstance(variables, list) or not variables or any(v not in VARIABLES for v in variables):
+        _fail(src, "design.variables", f"must be a list of names from {', '.join(VARIABLES)}, got {variables!r}")
+    if len(set(variables)) != len(variables):
+        _fail(src, "design.variables", "repeats a variable")
+    for element in ("spring", "damper"):
+        if element in variables and any(v.startswith(element + "_") for v in variables):
+            _fail(src, "design.variables", f"'{element}' and a branch of the {element} cannot both be variables")
+    n = len(variables)
+    vectors = {}
+    for k in ("lower", "upper") + (() if des["start"] == "previous" else ("start",)):
+        v = des[k]
+        if (not isinstance(v, list) or len(v) != n
+                or not all(isinstance(a, (int, float)) and not isinstance(a, bool) for a in v)):
+            _fail(src, f"design.{k}", f"must be a list of {n} numbers (one per variable)")
+        if not all(math.isfinite(a) and a > 0.0 for a in v):
+            _fail(src, f"design.{k}", "scale factors must be finite and positive")
+        vectors[k] = tuple(float(a) for a in v)
+    if any(a >= b for a, b in zip(vectors["lower"], vectors["upper"])):
+        _fail(src, "design", "every lower bound must be below its upper bound")
+    start = vectors.get("start", "previous")
+    if start != "previous" and any(not (a <= s <= b) for a, s, b in zip(vectors["lower"], start, vectors["upper"])):
+        _fail(src, "design.start", f"the start point {list(start)} lies outside the bounds")
+    if start == "previous" and "previous" not in d:
+        _fail(src, "design.start", "'previous' needs a top-level 'previous = \"<case name>\"'")
+    opt = d["optimiser"]
+    _keys(src, opt, "optimiser", {"method"}, {"max_iterations", "tolerance", "fd_step", "seed"})
+    method = _choice(src, opt, "method", "optimiser", METHODS)
+    kw = {"method": method}
+    if "max_iterations" in opt:
+        kw["max_iterations"] = int(_num(src, opt, "max_iterations", "optimiser", 1, 10000, integer=True))
+    if "tolerance" in opt:
+        kw["tolerance"] = _num(src, opt, "tolerance", "optimiser", 1e-14, 1.0)
+    if "fd_step" in opt:
+        kw["fd_step"] = _num(src, opt, "fd_step", "optimiser", 1e-9, 0.1)
+    if "seed" in opt:
+        kw["seed"] = int(_num(src, opt, "seed", "optimiser", 0, 2**32 - 1, integer=True))
+    reference = None
+    if "reference" in d:
+        ref = d["reference"]
+        _keys(src, ref, "reference", set(), {"spring", "damper", "spring_scale", "damper_scale"})
+        try:
+            reference = AxleSetting.from_dict(ref, f"{src}: [reference]").to_dict()
+        except DataFileError as e:
+            raise DataFileError(str(e)) from None
+    needs_ref = {"tyre_acceleration_deviation", "acceleration_ratio", "tyre_force_ratio"}
+    if any(t.name in needs_ref for t in terms) and reference is None:
+        _fail(src, "reference", "the objective needs a reference suspension: add a [reference] table")
+    needs_prev = {"comfort_loss", "handling_loss"}
+    if any(t.name in needs_prev for t in terms) and "previous" not in d:
+        _fail(src, "previous", "comfort/handling loss terms need 'previous = \"<case name>\"'")
+    if model == "quarter" and any(t.name == "roll" for t in terms):
+        _fail(src, "objective.terms", "the roll term needs the half car (model = \"half\")")
+    land = d.get("landscape", {"n": 40})
+    _keys(src, land, "landscape", {"n"}, {"lower", "upper"})
+    _num(src, land, "n", "landscape", 2, 400, integer=True)
+    return Case(name=d["name"], title=d["title"], paper=str(d.get("paper", "")), model=model, spring=spring,
+                damper=damper, road=dict(d["road"]), speed=speed, duration=duration, dt=dt, transient_cut=cut,
+                tyre_envelope=sim.get("tyre_envelope", True), tyre_liftoff=sim.get("tyre_liftoff", True),
+                terms=tuple(terms), normalise=normalise, variables=tuple(variables), start=start,
+                lower=vectors["lower"], upper=vectors["upper"], reference=reference,
+                previous=d.get("previous"), landscape=dict(land), source=src, **kw)
+
+
+def list_cases() -> list[str]:
+    """Names of the shipped case presets, in the paper's order (file names start with the case number)."""
+    root = resources.files("lumped") / _CASE_DIR
+    return [p.name[:-5].split("_", 1)[1] for p in sorted(root.iterdir(), key=lambda p: p.name)
+            if p.name.endswith(".toml")]
+
+
+def load_case(name_or_path: str | Path) -> Case:
+    """A shipped preset by name (see :func:`list_cases`) or a case file by path."""
+    p = Path(name_or_path)
+    if p.suffix == ".toml" or p.exists():
+        if not p.is_file():
+            raise DataFileError(f"{p}: case file not found")
+        path = p
+    else:
+        root = resources.files("lumped") / _CASE_DIR
+        matches = [q for q in root.iterdir() if q.name.endswith(f"_{name_or_path}.toml")]
+        if not matches:
+            raise DataFileError(f"unknown case {name_or_path!r}; the shipped cases are: {', '.join(list_cases())}")
+        path = Path(str(matches[0]))
+    try:
+        data = tomllib.loads(path.read_text())
+    except tomllib.TOMLDecodeError as e:
+        raise DataFileError(f"{path}: not valid TOML ({e})") from None
+    return case_from_dict(data, str(path))
+
+
+# ------------------------------------------------------------------------------------------------------
+# The problem: design vector -> simulated response -> objective
+
+def _scales(variables, x) -> dict:
+    """Design vector -> {"spring": (c, e), "damper": (c, e)} (only the elements that are varied)."""
+    out: dict = {}
+    for name, value in zip(variables, x):
+        element, _, branch = name.partition("_")
+        c, e = out.get(element, (1.0, 1.0))
+        if branch == "":
+            c = e = float(value)
+        elif branch == "compression":
+            c = float(value)
+        else:
+            e = float(value)
+        out[element] = (c, e)
+    return out
+
+
+def _design_from_setting(variables, setting: AxleSetting) -> np.ndarray:
+    """Design vector of ``variables`` that reproduces an axle setting's scale factors (the inverse of
+    :func:`_scales`; a whole-element variable takes the compression factor, which equals the extension
+    factor whenever the setting came from whole-element variables)."""
+    x = []
+    for v in variables:
+        element, _, branch = v.partition("_")
+        pair = setting.spring_scale if element == "spring" else setting.damper_scale
+        x.append(pair[1] if branch == "extension" else pair[0])
+    return np.array(x)
+
+
+class Problem:
+    """The simulation side of a case: the base model from the vehicle, the road inputs (built once) and
+    the reference responses. ``params(x)`` gives the model parameters of a design vector, ``simulate(x)``
+    its response."""
+
+    def __init__(self, case: Case, vehicle: Vehicle):
+        self.case = case
+        self.vehicle = vehicle
+        geo = vehicle.geometry
+        self.road = road_from_dict(case.road, context={"track_width": geo.track_rear}
+                                   if case.road.get("type") in ("iso8608", "rough") else None)
+        c = case
+        if c.model == "quarter":
+            self.base = quarter_car.QuarterCarParams.from_vehicle(vehicle, c.spring, c.damper, c.tyre_liftoff)
+            env = vehicle.tyre_contact_length("front") if c.tyre_envelope else 0.0
+            self.inputs = (inputs.from_road(self.road, c.speed, c.duration, c.dt, "left", envelope_length=env),)
+            self.axle = "front"
+        else:
+            self.base = half_car.HalfCarParams.from_vehicle(vehicle, c.spring, c.damper, c.tyre_liftoff)
+            env = vehicle.tyre_contact_length("rear") if c.tyre_envelope else 0.0
+            self.inputs = tuple(inputs.from_road(self.road, c.speed, c.duration, c.dt, side, envelope_length=env)
+                                for side in ("left", "right"))
+            self.axle = "rear"
+        leg = self.base.leg
+        self.travel_limits = (leg.rebound_stop.clearance, leg.bump_stop.clearance)
+        self.reference = None
+        if c.reference is not None:
+            ref = AxleSetting.from_dict(c.reference, "reference")
+            rp = self._model().from_vehicle(vehicle, ref.spring, ref.damper, c.tyre_liftoff)
+            self.reference = self._run(rp.with_scales(spring=ref.spring_scale, damper=ref.damper_scale))
+
+    def _model(self):
+        return quarter_car.QuarterCarParams if self.case.model == "quarter" else half_car.HalfCarParams
+
+    def params(self, x, variables=None):
+        """Model parameters of design vector ``x`` (of ``variables``, default this case's)."""
+        s = _scales(self.case.variables if variables is None else variables, x)
+        return self.base.with_scales(spring=s.get("spring"), damper=s.get("damper"))
+
+    def _run(self, p):
+        if self.case.model == "quarter":
+            return quarter_car.simulate(p, *self.inputs)
+        return half_car.simulate(p, *self.inputs)
+
+    def simulate(self, x):
+        return self._run(self.params(x))
+
+    def simulate_batch(self, xs) -> list:
+        designs = [self.params(x) for x in xs]
+        if self.case.model == "quarter":
+            return quarter_car.simulate_batch(designs, *self.inputs)
+        return half_car.simulate_batch(designs, *self.inputs)
+
+    def axle_setting(self, x) -> AxleSetting:
+        """The design as an axle setting of a suspension set (for the full-vehicle verification)."""
+        s = _scales(self.case.variables, x)
+        return AxleSetting(spring=self.case.spring, damper=self.case.damper,
+                           spring_scale=s.get("spring", (1.0, 1.0)), damper_scale=s.get("damper", (1.0, 1.0)))
+
+
+@dataclass
+class CaseResult:
+    """Everything a run of a case produced (responses are kept in memory for plots, not serialised)."""
+
+    case: Case
+    optimisation: OptimisationResult
+    start: np.ndarray
+    start_terms: dict[str, float]
+    start_metrics: RideMetrics
+    optimum_metrics: RideMetrics
+    axle: str
+    axle_setting: AxleSetting
+    normalisers: dict[str, float]
+    previous: dict | None = None  # reference metrics of the previous optimum on this road (case 6)
+    comparison: dict | None = None  # relative changes against the previous optimum
+    timings: dict = field(default_factory=dict)
+    problem: Problem | None = field(default=None, repr=False)
+    objective: Objective | None = field(default=None, repr=False)
+    context: ObjectiveContext | None = field(default=None, repr=False)
+    start_response: object = field(default=None, repr=False)
+    optimum_response: object = field(default=None, repr=False)
+
+    @property
+    def x(self) -> np.ndarray:
+        return self.optimisation.x
+
+    def to_dict(self) -> dict:
+        c = self.case
+        return {
+            "case": c.name, "title": c.title, "paper": c.paper, "model": c.model, "spring": c.spring,
+            "damper": c.damper, "road": c.road, "speed_m_s": c.speed, "duration_s": c.duration, "dt_s": c.dt,
+            "transient_cut_s": c.transient_cut,
+            "objective": [{"name": t.name, "weight": t.weight, "options": t.options} for t in c.terms],
+            "normalisers": self.normalisers, "variables": list(c.variables),
+            "bounds": [list(b) for b in zip(c.lower, c.upper)], "start": [float(v) for v in self.start],
+            "start_terms": self.start_terms, "optimum": dict(zip(c.variables, map(float, self.x))),
+            "optimum_terms": self.optimisation.terms, "optimisation": self.optimisation.to_dict(),
+            "start_metrics": self.start_metrics.to_dict(), "optimum_metrics": self.optimum_metrics.to_dict(),
+            "axle": self.axle, "axle_setting": self.axle_setting.to_dict(), "previous": self.previous,
+            "comparison": self.comparison, "timings_s": self.timings,
+        }
+
+
+def _reference_metrics(r, case: Case) -> dict[str, float]:
+    vals = {"body_acceleration": body_acceleration(r, case.transient_cut),
+            "tyre_force_change": tyre_force_change(r, case.transient_cut)}
+    if case.model == "half":
+        vals["roll"] = roll(r, case.transient_cut)
+    return vals
+
+
+def run_case(case: Case | str, vehicle: Vehicle | None = None, previous: CaseResult | None = None,
+             progress=None, method: str | None = None) -> CaseResult:
+    """Optimise one case. ``previous`` is the result of the case named in ``case.previous`` (run first if
+    not given); ``method`` overrides the case's optimiser; ``progress`` is called with each iteration."""
+    t0 = time.perf_counter()
+    case = load_case(case) if isinstance(case, str) else case
+    vehicle = vehicle or load_vehicle()
+    if case.previous is not None and previous is None:
+        previous = run_case(case.previous, vehicle)
+    if previous is not None:
+        pc = previous.case
+        if (pc.model, pc.spring, pc.damper) != (case.model, case.spring, case.damper):
+            raise DataFileError(f"{case.source}: [previous] case {pc.name} is a {pc.model} car with "
+                                f"{pc.spring} spring and {pc.damper} damper; {case.name} needs the same model")
+    problem = Problem(case, vehicle)
+    t_setup = time.perf_counter()
+    ctx = ObjectiveContext(t_cut=case.transient_cut, reference=problem.reference,
+                           travel_limits=problem.travel_limits)
+    if previous is not None:
+        # the previous optimum's metrics on THIS case's road (see the lumped.objectives docstring)
+        ctx.previous = _reference_metrics(problem._run(problem.params(previous.x, previous.case.variables)), case)
+    if case.start == "previous":
+        x0 = np.clip(_design_from_setting(case.variables, previous.axle_setting), case.lower, case.upper)
+    else:
+        x0 = np.array(case.start)
+    objective = Objective(case.terms, normalise=case.normalise)
+    r0 = problem.simulate(x0)
+    start_terms = objective.calibrate(r0, ctx)
+
+    def fun(x):
+        return objective(problem.simulate(x), ctx)
+
+    opt = minimise(fun, x0, list(zip(case.lower, case.upper)), method=method or case.method,
+                   max_iterations=case.max_iterations, tolerance=case.tolerance, fd_step=case.fd_step,
+                   seed=case.seed, progress=progress)
+    t_opt = time.perf_counter()
+    r_opt = problem.simulate(opt.x)
+    comparison = None
+    if ctx.previous is not None:
+        now = _reference_metrics(r_opt, case)
+        comparison = {f"{k}_change": now[k] / ctx.previous[k] - 1.0 for k in ctx.previous}
+        comparison["comfort_change_percent"] = 100.0 * comparison["body_acceleration_change"]
+        comparison["handling_change_percent"] = 100.0 * comparison["tyre_force_change_change"]
+    return CaseResult(
+        case=case, optimisation=opt, start=x0, start_terms=start_terms,
+        start_metrics=ride_metrics(r0, case.transient_cut), optimum_metrics=ride_metrics(r_opt, case.transient_cut),
+        axle=problem.axle, axle_setting=problem.axle_setting(opt.x), normalisers=dict(objective.scales),
+        previous=ctx.previous, comparison=comparison,
+        timings={"setup": t_setup - t0, "optimisation": t_opt - t_setup, "total": time.perf_counter() - t0},
+        problem=problem, objective=objective, context=ctx, start_response=r0, optimum_response=r_opt)
+
+
+@dataclass
+class Landscape:
+    """Objective over a grid of two design variables (paper Fig. 24, 28); NaN where a run failed."""
+
+    variables: tuple[str, str]
+    x: np.ndarray  # grid of the first variable
+    y: np.ndarray  # grid of the second variable
+    value: np.ndarray  # (len(y), len(x))
+    terms: dict[str, np.ndarray]
+    failed: int
+    wall_time: float
+
+
+def landscape(result: CaseResult, n: int | None = None, lower=None, upper=None) -> Landscape:
+    """Evaluate the objective of ``result``'s case on an n x n grid of its first two design variables
+    (others held at the optimum), in one batched simulation (parallel over designs)."""
+    case = result.case
+    if len(case.variables) < 2:
+        raise ValueError("a landscape needs at least two design variables")
+    n = int(n or case.landscape.get("n", 40))
+    lo = np.asarray(lower if lower is not None else case.landscape.get("lower", case.lower[:2]), dtype=float)
+    hi = np.asarray(upper if upper is not None else case.landscape.get("upper", case.upper[:2]), dtype=float)
+    t0 = time.perf_counter()
+    gx, gy = np.linspace(lo[0], hi[0], n), np.linspace(lo[1], hi[1], n)
+    designs = []
+    for yv in gy:
+        for xv in gx:
+            x = result.x.copy()
+            x[0], x[1] = xv, yv
+            designs.append(x)
+    responses = result.problem.simulate_batch(designs)
+    objective, ctx = result.objective, result.context
+    value = np.full(n * n, np.nan)
+    terms = {t.name: np.full(n * n, np.nan) for t in case.terms}
+    failed = 0
+    for i, r in enumerate(responses):
+        if isinstance(r, SimulationError):
+            failed += 1
+            continue
+        v, raw = objective(r, ctx)
+        value[i] = v
+        for k, a in raw.items():
+            terms[k][i] = a
+    return Landscape((case.variables[0], case.variables[1]), gx, gy, value.reshape(n, n),
+                     {k: a.reshape(n, n) for k, a in terms.items()}, failed, time.perf_counter() - t0)

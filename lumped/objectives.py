@@ -1,0 +1,299 @@
+"""Objective terms of the optimisation cases, composable by name.
+
+Each term maps a simulated response (and, where it needs one, a reference response or reference values)
+to a non-negative number. The objective of a case is
+
+    I = sum_i w_i * T_i / N_i
+
+with the weights w_i of the case file and the normalisers N_i explained below. Terms (paper equation
+numbers in brackets):
+
+``body_acceleration``  (eq. 28, I1; eq. 29, 30 first term)
+    r.m.s. of the ISO 2631-1 Wk-weighted body acceleration after the transient cut [m/s^2].
+``tyre_acceleration_deviation``  (eq. 28, I2)
+    mean square of (a_u - a_u,ref) over the run, divided by the mean square of a_u,ref [-]: the
+    deviation of the wheel ("tyre") acceleration history from that of a known linear reference
+    suspension on the same road. The paper writes I2 = z''_u - z''_u,desired and calls it "the penalty
+    function of the tyre acceleration"; as a scalar we take the quadratic penalty (mean square). The
+    r.m.s. (a norm) would have a cone-shaped minimum at the reference, which SQP cannot balance against
+    I1: measured on Case 1, the r.m.s. form put the optimum exactly on the reference design whatever the
+    weights, the mean-square form puts it between the start and the reference.
+``tyre_force_change``  (eq. 29, 30 second term)
+    max - min of the tyre force over the run [N]; for the half car the larger of the two wheels.
+``roll``  (eq. 30, 31 third term)
+    r.m.s. body roll angle [rad] (half car).
+``comfort_loss`` / ``handling_loss``  (eq. 31-33)
+    C_lost = Z_s - 1.1 Z_s,opt and H_lost = dF - 1.1 dF_opt, with Z_s,opt and dF_opt the metrics of the
+    previous optimum (case 5) *re-evaluated on this case's road* -- the paper compares with case 5's
+    optimum, but case 6 runs on a rougher road, and only the same road makes the comparison meaningful.
+    The paper says "the body acceleration is allowed to exceed [that of the previous case by] 10 %. An
+    excess of more than 10 % is penalized". Taken literally, eq. 32 is linear in Z_s (a negative C_lost
+    would reward comfort below the allowance, and the 1.1 would be an irrelevant constant). We implement
+    the stated intent as an exact (hinge) penalty, relative to the reference value:
+
+        C_lost = max(0, Z_s / Z_s,opt - 1.1)
+
+    so below the 10 % allowance the term is zero and the optimiser is free to trade comfort for roll,
+    and every percent beyond it costs w_1/100. ``formulation = "literal"`` gives eq. 32 as printed
+    (Z_s/Z_s,opt - 1.1, may be negative) for comparison. This reading explains the paper's result
+    (comfort 9.95 % worse, i.e. just inside the allowance).
+
+Literature alternatives (paper section "Performance criteria available in the literature"):
+
+``max_acceleration_penalty`` (eq. 13): max |a_s| + M * sum c_i^2 with c_i the violations of the
+    suspension travel limits (travel beyond the bump/rebound stop clearances) [m], M the penalty parameter.
+``score`` (eq. 14-16): a unit-free score per metric, 1 - exp(-(C - bound) / (3 (C - x))) with ideal
+    value C, combined by weights and normalised (eq. 16); we return 1 - total score so that lower is
+    better.
+``combined_index`` (eq. 17): sqrt(a_w^T a_w + alpha_w^T alpha_w) of the Wk-weighted heave and We-weighted
+    roll acceleration histories (half car; pitch is absent from the half car).
+``acceleration_ratio`` / ``tyre_force_ratio`` (eq. 21-22): r.m.s. body acceleration, and r.m.s. dynamic
+    tyre force, divided by those of a reference passive suspension on the same road.
+
+Normalisation: a weighted sum of quantities in different units means nothing unless they are scaled.
+Every term is divided by its value for the case's *initial design* (the start point), so each starts at
+1 and a weight is the relative importance of a relative change. Terms that are already relative
+(comfort/handling loss, the ratios, the score) are not rescaled; a term that needs scaling but is zero
+at the start (e.g. the tyre acceleration deviation when the start is the reference design) is an error
+that says so. ``normalise = false`` in a case file switches the start-point scaling off.
+"""
+
+from __future__ import annotations
+
+import math
+from dataclasses import dataclass, field
+
+import numpy as np
+
+from . import iso2631
+from .response import TimeResponse
+
+
+def _is_half(r: TimeResponse) -> bool:
+    return r.info.get("model") == "half_car"
+
+
+def _tyre_forces(r: TimeResponse) -> list[np.ndarray]:
+    return [r["F_tyre_L"], r["F_tyre_R"]] if _is_half(r) else [r["F_tyre"]]
+
+
+def _wheel_acc(r: TimeResponse) -> np.ndarray:
+    return r["a_u"]
+
+
+def body_acceleration(r: TimeResponse, t_cut: float) -> float:
+    """Eq. 28 I1: r.m.s. of the Wk-weighted body acceleration after the cut [m/s^2]."""
+    return iso2631.weighted_rms(r["a_s"], r.fs, "Wk", t_cut=t_cut)
+
+
+def tyre_force_change(r: TimeResponse, t_cut: float) -> float:
+    """Eq. 29: max - min of the tyre force after the cut [N] (worst wheel)."""
+    c = r.cut(t_cut)
+    return max(float(np.ptp(f)) for f in _tyre_forces(c))
+
+
+def roll(r: TimeResponse, t_cut: float) -> float:
+    """Eq. 30: r.m.s. body roll angle after the cut [rad]."""
+    if not _is_half(r):
+        raise ValueError("the roll term needs the half car")
+    phi = r.cut(t_cut)["phi_s"]
+    return float(np.sqrt(np.mean(phi * phi)))
+
+
+def tyre_acceleration_deviation(r: TimeResponse, t_cut: float, reference: TimeResponse) -> float:
+    """Eq. 28 I2: mean((a_u - a_u,ref)^2) / mean(a_u,ref^2) after the cut [-]."""
+    a, b = _wheel_acc(r.cut(t_cut)), _wheel_acc(reference.cut(t_cut))
+    if a.shape != b.shape:
+        raise ValueError("the reference response must be on the same road and time grid")
+    d = a - b
+    return float(np.mean(d * d) / np.mean(b * b))
+
+
+def max_acceleration_penalty(r: TimeResponse, t_cut: float, penalty: float, travel_limits: tuple[float, float]):
+    """Eq. 13: max |a_s| [m/s^2] + M sum c_i^2, c_i = travel beyond (-rebound, +bump) limits [m]."""
+    c = r.cut(t_cut)
+    travels = [c["travel_L"], c["travel_R"]] if _is_half(r) else [c["travel"]]
+    lo, hi = -travel_limits[0], travel_limits[1]
+    viol = sum(float(np.sum(np.maximum(0.0, s - hi) ** 2 + np.maximum(0.0, lo - s) ** 2)) for s in travels)
+    return float(np.max(np.abs(c["a_s"]))) + penalty * viol
+
+
+def score(value: float, ideal: float, bound: float) -> float:
+    """Eq. 14-15 (ref. [4]): unit-free score of one metric with ideal value C = ``ideal``:
+    score = 1 - exp(-(C - bound) / (3 (C - x))), which is 1 at x = C and 1 - e^(-1/3) = 0.283 at the
+    bound (the paper: "100 for the ideal score and 28.3 at the bound"); on the other side of C the score
+    is 1 (a metric better than ideal is not penalised)."""
+    if bound == ideal:
+        raise ValueError("score bound must differ from the ideal value")
+    u = (value - ideal) / (bound - ideal)
+    return 1.0 - math.exp(-1.0 / (3.0 * u)) if u > 0.0 else 1.0
+
+
+def combined_index(r: TimeResponse, t_cut: float) -> float:
+    """Eq. 17: sqrt(z''^T z'' + phi''^T phi'') of the weighted heave (Wk) and roll (We) acceleration
+    histories, per sample (r.m.s. form) [m/s^2 and rad/s^2 combined, as in ref. [11]]."""
+    fs = r.fs
+    start = r.t.size - r.cut(t_cut).t.size
+    z = iso2631.apply_weighting(r["a_s"], fs, "Wk")[start:]
+    total = float(np.mean(z * z))
+    if _is_half(r):
+        p = iso2631.apply_weighting(r["alpha_s"], fs, "We")[start:]
+        total += float(np.mean(p * p))
+    return math.sqrt(total)
+
+
+def _rms_dynamic_tyre_force(r: TimeResponse, t_cut: float) -> float:
+    static = r.info["static_tyre_force"]
+    return max(float(np.sqrt(np.mean((f - static) ** 2))) for f in _tyre_forces(r.cut(t_cut)))
+
+
+def acceleration_ratio(r: TimeResponse, t_cut: float, reference: TimeResponse) -> float:
+    """Eq. 21: |a_s|_rms / |a_s,ref|_rms (unweighted, as in ref. [19])."""
+    a = r.cut(t_cut)["a_s"]
+    b = reference.cut(t_cut)["a_s"]
+    return float(np.sqrt(np.mean(a * a)) / np.sqrt(np.mean(b * b)))
+
+
+def tyre_force_ratio(r: TimeResponse, t_cut: float, reference: TimeResponse) -> float:
+    """Eq. 22: r.m.s. dynamic tyre force over that of the reference passive suspension."""
+    return _rms_dynamic_tyre_force(r, t_cut) / _rms_dynamic_tyre_force(reference, t_cut)
+
+
+# ------------------------------------------------------------------------------------------------------
+# Term specifications and the composed objective
+
+TERMS = ("body_acceleration", "tyre_acceleration_deviation", "tyre_force_change", "roll", "comfort_loss",
+         "handling_loss", "max_acceleration_penalty", "score", "combined_index", "acceleration_ratio",
+         "tyre_force_ratio")
+_NEEDS_REFERENCE_RESPONSE = {"tyre_acceleration_deviation", "acceleration_ratio", "tyre_force_ratio"}
+_SELF_NORMALISED = {"comfort_loss", "handling_loss", "score", "acceleration_ratio", "tyre_force_ratio"}
+UNITS = {"body_acceleration": "m/s^2", "tyre_acceleration_deviation": "-", "tyre_force_change": "N",
+         "roll": "rad", "comfort_loss": "-", "handling_loss": "-", "max_acceleration_penalty": "m/s^2",
+         "score": "-", "combined_index": "m/s^2", "acceleration_ratio": "-", "tyre_force_ratio": "-"}
+
+
+@dataclass(frozen=True)
+class Term:
+    """One weighted term of an objective. ``options`` carries term-specific settings:
+    comfort/handling loss: ``allowance`` (default 0.1) and ``formulation`` ("hinge" | "literal");
+    max_acceleration_penalty: ``penalty`` M [s^2/m^... per m^2] (default 1e4);
+    score: ``metrics`` = {name: [ideal, bound]} of the basic terms it scores."""
+
+    name: str
+    weight: float
+    options: dict = field(default_factory=dict)
+
+    def __post_init__(self):
+        if self.name not in TERMS:
+            raise ValueError(f"unknown objective term {self.name!r}; known: {', '.join(TERMS)}")
+        if not (isinstance(self.weight, (int, float)) and math.isfinite(self.weight) and self.weight >= 0.0):
+            raise ValueError(f"weight of {self.name} must be a finite number >= 0, got {self.weight!r}")
+
+
+@dataclass
+class ObjectiveContext:
+    """What the terms may need besides the response: the transient cut [s], a reference response (same
+    road; for I2 and eq. 21-22), reference metric values (for the comfort/handling loss) and the travel
+    limits (bump, rebound clearance) [m] for eq. 13."""
+
+    t_cut: float
+    reference: TimeResponse | None = None
+    previous: dict[str, float] | None = None
+    travel_limits: tuple[float, float] = (math.inf, math.inf)
+
+
+def evaluate_term(term: Term, r: TimeResponse, ctx: ObjectiveContext) -> float:
+    """Raw value of one term (before weighting and start-point normalisation)."""
+    n, o, tc = term.name, term.options, ctx.t_cut
+    if n in _NEEDS_REFERENCE_RESPONSE and ctx.reference is None:
+        raise ValueError(f"objective term {n} needs a reference suspension (the case's [reference] table)")
+    if n == "body_acceleration":
+        return body_acceleration(r, tc)
+    if n == "tyre_force_change":
+        return tyre_force_change(r, tc)
+    if n == "roll":
+        return roll(r, tc)
+    if n == "tyre_acceleration_deviation":
+        return tyre_acceleration_deviation(r, tc, ctx.reference)
+    if n in ("comfort_loss", "handling_loss"):
+        base = "body_acceleration" if n == "comfort_loss" else "tyre_force_change"
+        if not ctx.previous or base not in ctx.previous:
+            raise ValueError(f"objective term {n} needs the previous optimum's {base} (the case's 'previous')")
+        value = body_acceleration(r, tc) if n == "comfort_loss" else tyre_force_change(r, tc)
+        excess = value / ctx.previous[base] - (1.0 + float(o.get("allowance", 0.1)))  # eq. 32, 33
+        formulation = o.get("formulation", "hinge")
+        if formulation == "hinge":
+            return max(0.0, excess)
+        if formulation == "literal":
+            return excess
+        raise ValueError(f"{n}: formulation must be 'hinge' or 'literal', got {formulation!r}")
+    if n == "max_acceleration_penalty":
+        return max_acceleration_penalty(r, tc, float(o.get("penalty", 1e4)), ctx.travel_limits)
+    if n == "score":
+        metrics = o.get("metrics")
+        if not isinstance(metrics, dict) or not metrics:
+            raise ValueError("the score term needs options.metrics = {term: [ideal, bound], ...}")
+        total = wsum = 0.0
+        for name, spec in metrics.items():
+            ideal, bound, *rest = spec
+            w = float(rest[0]) if rest else 1.0
+            total += w * score(evaluate_term(Term(name, 1.0), r, ctx), float(ideal), float(bound))
+            wsum += w
+        return 1.0 - total / wsum  # eq. 16, so that lower is better
+    if n == "combined_index":
+        return combined_index(r, tc)
+    if n == "acceleration_ratio":
+        return acceleration_ratio(r, tc, ctx.reference)
+    if n == "tyre_force_ratio":
+        return tyre_force_ratio(r, tc, ctx.reference)
+    raise AssertionError(n)
+
+
+@dataclass
+class Objective:
+    """I = sum_i w_i T_i / N_i. Call :meth:`calibrate` with the start design's response first (it sets
+    the normalisers N_i); then :meth:`__call__` returns (I, {term: raw value})."""
+
+    terms: tuple[Term, ...]
+    normalise: bool = True
+    scales: dict[str, float] = field(default_factory=dict)
+
+    def __post_init__(self):
+        if not self.terms:
+            raise ValueError("an objective needs at least one term")
+        if all(t.weight == 0.0 for t in self.terms):
+            raise ValueError("all objective weights are zero: there is nothing to minimise")
+        names = [t.name for t in self.terms]
+        if len(set(names)) != len(names):
+            raise ValueError(f"objective terms repeat: {names}")
+
+    def raw(self, r: TimeResponse, ctx: ObjectiveContext) -> dict[str, float]:
+        vals = {t.name: evaluate_term(t, r, ctx) for t in self.terms}
+        for k, v in vals.items():
+            if not math.isfinite(v):
+                raise ValueError(f"objective term {k} is not finite ({v})")
+        return vals
+
+    def calibrate(self, r0: TimeResponse, ctx: ObjectiveContext) -> dict[str, float]:
+        """Set N_i from the start design's response (or 1 where a term is self-normalised or
+        normalisation is off). A zero start value of a term that needs scaling is an error."""
+        raw = self.raw(r0, ctx)
+        for t in self.terms:
+            if not self.normalise or t.name in _SELF_NORMALISED:
+                self.scales[t.name] = 1.0
+            else:
+                if raw[t.name] <= 0.0:
+                    raise ValueError(f"cannot normalise objective term {t.name}: it is {raw[t.name]} at the start "
+                                     "design (is the start the reference design?); move the start or set "
+                                     "objective.normalise = false")
+                self.scales[t.name] = raw[t.name]
+        return raw
+
+    def combine(self, raw: dict[str, float]) -> float:
+        if not self.scales:
+            raise RuntimeError("Objective.calibrate must be called before evaluating")
+        return float(sum(t.weight * raw[t.name] / self.scales[t.name] for t in self.terms))
+
+    def __call__(self, r: TimeResponse, ctx: ObjectiveContext) -> tuple[float, dict[str, float]]:
+        raw = self.raw(r, ctx)
+        return self.combine(raw), raw
