@@ -38,6 +38,7 @@ SCHEMA = "suspopt.case/1"
 VARIABLES = ("spring", "damper", "spring_compression", "spring_extension", "damper_compression",
              "damper_extension")
 _CASE_DIR = "data/cases"
+LANDSCAPE_BATCH = 32  # designs simulated together in the landscape sweep
 
 
 # ------------------------------------------------------------------------------------------------------
@@ -477,18 +478,20 @@ def landscape(result: CaseResult, n: int | None = None, lower=None, upper=None) 
             x = result.x.copy()
             x[0], x[1] = xv, yv
             designs.append(x)
-    responses = result.problem.simulate_batch(designs)
     objective, ctx = result.objective, result.context
     value = np.full(n * n, np.nan)
     terms = {t.name: np.full(n * n, np.nan) for t in case.terms}
     failed = 0
-    for i, r in enumerate(responses):
-        if isinstance(r, SimulationError):
-            failed += 1
-            continue
-        v, raw = objective(r, ctx)
-        value[i] = v
-        for k, a in raw.items():
-            terms[k][i] = a
+    # batches of a few dozen designs: parallel inside a batch, memory bounded (a 40 x 40 half-car grid
+    # of 20 s runs would need 4 GB at once)
+    for b0 in range(0, len(designs), LANDSCAPE_BATCH):
+        for i, r in enumerate(result.problem.simulate_batch(designs[b0:b0 + LANDSCAPE_BATCH]), start=b0):
+            if isinstance(r, SimulationError):
+                failed += 1
+                continue
+            v, raw = objective(r, ctx)
+            value[i] = v
+            for k, a in raw.items():
+                terms[k][i] = a
     return Landscape((case.variables[0], case.variables[1]), gx, gy, value.reshape(n, n),
                      {k: a.reshape(n, n) for k, a in terms.items()}, failed, time.perf_counter() - t0)

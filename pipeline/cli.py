@@ -14,6 +14,7 @@ import sys
 # subcommand modules, imported lazily so that ``suspopt --help`` stays fast
 COMMAND_MODULES = (
     "pipeline.cmd_simulate",
+    "pipeline.cmd_optimise",
     "pipeline.cmd_replay",
 )
 

@@ -1,0 +1,46 @@
+"""``suspopt cases`` and ``suspopt optimise CASE``."""
+
+from __future__ import annotations
+
+
+def register(sub) -> None:
+    p = sub.add_parser("cases", help="list the shipped optimisation cases (the paper's six)")
+    p.set_defaults(func=run_cases)
+    p = sub.add_parser("optimise", aliases=["optimize"], help="optimise one case and write result.json and figures",
+                       description="Run one optimisation case (a preset name from 'suspopt cases' or a case "
+                                   "TOML file): SQP over the eq. 25 scale factors on the lumped model, then the "
+                                   "objective landscape and the inspection figures.")
+    p.add_argument("case", help="case name (see 'suspopt cases') or path to a case .toml")
+    p.add_argument("--out", default=None, help="output directory (default: out/<case>)")
+    p.add_argument("--method", choices=("slsqp", "nelder-mead", "differential-evolution"), default=None,
+                   help="override the case's optimiser")
+    p.add_argument("--no-landscape", action="store_true", help="skip the objective landscape")
+    p.add_argument("--no-figures", action="store_true", help="write result.json only")
+    p.add_argument("--quiet", action="store_true", help="no progress display")
+    p.set_defaults(func=run_optimise)
+
+
+def run_cases(args) -> int:
+    from lumped.cases import list_cases, load_case
+
+    for i, name in enumerate(list_cases(), start=1):
+        c = load_case(name)
+        print(f"{i}. {name:22s} {c.title}  [{c.paper}]")
+    return 0
+
+
+def run_optimise(args) -> int:
+    from pathlib import Path
+
+    from lumped.cases import load_case
+    from pipeline.optimise import optimise_case, summary_lines
+    from pipeline.progress import Progress
+
+    case = load_case(args.case)
+    out = Path(args.out) if args.out else Path("out") / case.name
+    progress = Progress(f"optimise {case.name}", enabled=not args.quiet)
+    result, land, _ = optimise_case(case, out, method=args.method, with_landscape=not args.no_landscape,
+                                    figures=not args.no_figures, progress=progress)
+    print("\n".join(summary_lines(result, land)))
+    print(f"  outputs in {out}/ (result.json{'' if args.no_figures else ' and figures'})")
+    return 0 if result.optimisation.success else 1

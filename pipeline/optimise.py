@@ -1,0 +1,157 @@
+"""Run an optimisation case and write its outputs: ``result.json`` and the inspection figures.
+
+``optimise_case("qc_linear_random", out_dir)`` is what ``suspopt optimise`` calls; notebooks can call it
+too. ``result.json`` holds the case definition, the optimum, every iteration (design variables,
+objective, each term), the start and optimum metrics, timings and the software version.
+"""
+
+from __future__ import annotations
+
+import json
+import math
+import os
+import time
+from pathlib import Path
+
+import numpy as np
+
+from lumped.cases import CaseResult, Landscape, landscape, load_case, run_case
+
+RESULT_SCHEMA = "suspopt.case-result/1"
+
+
+def software_version() -> str:
+    from importlib.metadata import PackageNotFoundError, version
+
+    try:
+        return version("suspopt")
+    except PackageNotFoundError:
+        return "unknown"
+
+
+def _jsonable(obj):
+    """Plain JSON types; non-finite floats become None (JSON has no NaN)."""
+    if isinstance(obj, dict):
+        return {str(k): _jsonable(v) for k, v in obj.items()}
+    if isinstance(obj, (list, tuple)):
+        return [_jsonable(v) for v in obj]
+    if isinstance(obj, np.ndarray):
+        return _jsonable(obj.tolist())
+    if isinstance(obj, (np.floating, float)):
+        v = float(obj)
+        return v if math.isfinite(v) else None
+    if isinstance(obj, (np.integer,)):
+        return int(obj)
+    if isinstance(obj, (np.bool_,)):
+        return bool(obj)
+    return obj
+
+
+def landscape_summary(land: Landscape) -> dict:
+    i = int(np.nanargmin(land.value))
+    iy, ix = divmod(i, land.x.size)
+    return {"variables": list(land.variables), "n": int(land.x.size), "x": land.x, "y": land.y,
+            "grid_minimum": {land.variables[0]: float(land.x[ix]), land.variables[1]: float(land.y[iy]),
+                             "value": float(land.value[iy, ix])},
+            "failed_points": land.failed, "wall_time_s": land.wall_time, "value": land.value}
+
+
+def result_document(result: CaseResult, land: Landscape | None = None, figures=()) -> dict:
+    doc = {"schema": RESULT_SCHEMA, "software_version": software_version(), **result.to_dict()}
+    if land is not None:
+        doc["landscape"] = landscape_summary(land)
+    doc["figures"] = [str(Path(f).name) for f in figures]
+    return _jsonable(doc)
+
+
+def write_json(path: Path, doc: dict) -> None:
+    """Write atomically: a reader never sees a half-written file."""
+    path = Path(path)
+    tmp = path.with_suffix(path.suffix + ".part")
+    tmp.write_text(json.dumps(doc, indent=2, allow_nan=False))
+    os.replace(tmp, path)
+
+
+def optimise_case(case, out_dir: str | Path | None = None, method: str | None = None, with_landscape: bool = True,
+                  figures: bool = True, progress=None, previous: CaseResult | None = None,
+                  vehicle=None) -> tuple[CaseResult, Landscape | None, dict]:
+    """Optimise ``case`` (a preset name, a path or a Case) and, if ``out_dir`` is given, write
+    ``result.json`` and the figures there. Returns (result, landscape or None, the result document).
+
+    ``progress`` is a :class:`pipeline.progress.Progress` (or None). A failed optimisation (a diverged
+    simulation) is written with ``"success": false`` and its message, and reported, not hidden.
+    """
+    case = load_case(case) if isinstance(case, (str, Path)) else case
+
+    def on_iteration(it):
+        if progress is not None:
+            xs = ", ".join(f"{v:.4f}" for v in it.x)
+            progress.update(f"iteration {it.k:3d}  objective {it.value:.5f}  x = [{xs}]  ({it.n_evaluations} runs)")
+
+    t0 = time.perf_counter()
+    result = run_case(case, vehicle=vehicle, previous=previous, progress=on_iteration, method=method)
+    land = None
+    if with_landscape and len(case.variables) >= 2:
+        if progress is not None:
+            progress.update(f"objective landscape {case.landscape.get('n', 40)}^2 points", force=True)
+        land = landscape(result)
+    files: list[Path] = []
+    if out_dir is not None:
+        out = Path(out_dir)
+        out.mkdir(parents=True, exist_ok=True)
+        if figures:
+            from pipeline.plots import case_figures
+
+            if progress is not None:
+                progress.update("figures", force=True)
+            files = case_figures(result, out, landscape=land)
+        result.timings["with_outputs"] = time.perf_counter() - t0
+        doc = result_document(result, land, files)
+        write_json(out / "result.json", doc)
+    else:
+        doc = result_document(result, land, files)
+    if progress is not None:
+        o = result.optimisation
+        state = "converged" if o.success else f"FAILED: {o.message}"
+        progress.done(f"{state} after {len(o.iterations) - 1} iterations, {len(o.evaluations)} runs; "
+                      f"objective {o.value:.5f}")
+    return result, land, doc
+
+
+def summary_lines(result: CaseResult, land: Landscape | None = None) -> list[str]:
+    """A readable summary of a case result (what ``suspopt optimise`` prints)."""
+    c, o = result.case, result.optimisation
+    lines = [f"{c.name}: {c.title}", f"  paper: {c.paper}",
+             f"  {o.method}: {'converged' if o.success else 'FAILED'} ({o.message}); "
+             f"{len(o.iterations) - 1} iterations, {len(o.evaluations)} simulations, {o.wall_time:.2f} s"]
+    lines.append(f"  {'design variable':22s} {'start':>9s} {'optimum':>9s}")
+    for name, a, b in zip(c.variables, result.start, o.x):
+        lines.append(f"  {name:22s} {a:9.4f} {b:9.4f}")
+    lines.append(f"  {'objective term':30s} {'weight':>7s} {'start':>12s} {'optimum':>12s}")
+    start_obj = result.objective.combine(result.start_terms) if result.objective else float("nan")
+    for t in c.terms:
+        lines.append(f"  {t.name:30s} {t.weight:7.3g} {result.start_terms[t.name]:12.5g} {o.terms[t.name]:12.5g}")
+    lines.append(f"  {'objective':30s} {'':7s} {start_obj:12.5g} {o.value:12.5g}")
+    m0, m1 = result.start_metrics, result.optimum_metrics
+    lines.append(f"  Wk-weighted body acceleration {m0.a_w:.4f} -> {m1.a_w:.4f} m/s^2 "
+                 f"({100 * (m1.a_w / m0.a_w - 1):+.2f} %)")
+    lines.append(f"  tyre force change             {m0.tyre_force_change:.1f} -> {m1.tyre_force_change:.1f} N "
+                 f"({100 * (m1.tyre_force_change / m0.tyre_force_change - 1):+.2f} %)")
+    if m0.roll_rms is not None:
+        lines.append(f"  r.m.s. roll                   {math.degrees(m0.roll_rms):.4f} -> "
+                     f"{math.degrees(m1.roll_rms):.4f} deg ({100 * (m1.roll_rms / m0.roll_rms - 1):+.2f} %)")
+    if result.comparison:
+        cc = result.comparison
+        worse = lambda v: "worse" if v > 0 else "better"  # noqa: E731
+        lines.append(f"  against the previous optimum ({c.previous}) on this road: comfort changed by "
+                     f"{abs(cc['comfort_change_percent']):.2f} % ({worse(cc['comfort_change_percent'])}), handling by "
+                     f"{abs(cc['handling_change_percent']):.2f} % ({worse(cc['handling_change_percent'])})"
+                     + (f", roll by {abs(100 * cc['roll_change']):.2f} % ({worse(cc['roll_change'])})"
+                        if "roll_change" in cc else "")
+                     + "  [paper: comfort 9.95 % worse, handling 2.19 % better]")
+    if land is not None:
+        s = landscape_summary(land)["grid_minimum"]
+        v0, v1 = land.variables
+        lines.append(f"  landscape {land.x.size}x{land.y.size}: grid minimum {s['value']:.5g} at {v0} = {s[v0]:.3f}, "
+                     f"{v1} = {s[v1]:.3f} ({land.wall_time:.2f} s, {land.failed} failed points)")
+    return lines

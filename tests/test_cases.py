@@ -1,0 +1,131 @@
+"""The paper's six cases: presets load, run end to end on short roads, and behave as documented."""
+
+import copy
+import tomllib
+from importlib import resources
+
+import numpy as np
+import pytest
+
+from lumped import cases
+from lumped.errors import DataFileError, SimulationError
+from lumped.objectives import Term
+
+
+def short(name, duration=6.0, **kw):
+    return cases.load_case(name).with_options(duration=duration, transient_cut=2.0, **kw)
+
+
+def test_presets_are_the_six_paper_cases():
+    assert cases.list_cases() == ["qc_linear_chirp", "qc_linear_random", "qc_nonlinear_damper", "hc_linear",
+                                  "hc_nonlinear", "hc_roll"]
+    c = {n: cases.load_case(n) for n in cases.list_cases()}
+    assert c["qc_linear_chirp"].road["type"] == "chirp" and c["qc_linear_chirp"].road["f_end"] == 20.0
+    assert [t.name for t in c["qc_linear_chirp"].terms] == ["body_acceleration", "tyre_acceleration_deviation"]
+    assert (c["qc_nonlinear_damper"].spring, c["qc_nonlinear_damper"].damper) == ("linear", "nonlinear")
+    assert {t.name: t.weight for t in c["hc_linear"].terms}["roll"] == 0.0
+    assert (c["hc_nonlinear"].spring, c["hc_nonlinear"].damper) == ("nonlinear", "nonlinear")
+    assert c["hc_roll"].previous == "hc_nonlinear" and c["hc_roll"].start == "previous"
+    assert c["hc_roll"].road["type"] == "rough"
+
+
+@pytest.mark.parametrize("name", ["qc_linear_chirp", "qc_linear_random", "qc_nonlinear_damper", "hc_linear",
+                                  "hc_nonlinear"])
+def test_each_preset_runs_end_to_end(name):
+    case = short(name, duration=8.0 if name == "qc_linear_chirp" else 6.0)
+    if case.road["type"] == "chirp":
+        case = case.with_options(road={**case.road, "duration": 8.0})
+    res = cases.run_case(case)
+    o = res.optimisation
+    assert o.success, o.message
+    assert np.all(np.isfinite(o.x)) and np.isfinite(o.value)
+    start_value = res.objective.combine(res.start_terms)
+    assert o.value <= start_value + 1e-12
+    assert len(o.iterations) >= 2 and o.iterations[0].x == tuple(res.start)
+    for it in o.iterations:
+        assert set(it.terms) == {t.name for t in case.terms}
+    assert np.all(np.asarray(o.x) >= case.lower) and np.all(np.asarray(o.x) <= case.upper)
+    assert res.axle == ("front" if case.model == "quarter" else "rear")
+    d = res.to_dict()
+    assert d["optimum"] == dict(zip(case.variables, map(float, o.x)))
+
+
+def test_slsqp_agrees_with_a_fine_grid_search():
+    # Linear quarter car on a gentle road (no stop contact, no lift-off) with a smooth objective: comfort
+    # plus the r.m.s. dynamic tyre force against the initial design (eq. 21-22 style). The paper's eq. 29
+    # max-min tyre force is an extreme-value statistic: piecewise smooth and multimodal, so SQP finds a
+    # local optimum of it (see the README), which is why it is not used here.
+    case = short("qc_linear_random", lower=(0.7, 0.6), upper=(1.6, 1.6),
+                 road={"type": "iso8608", "road_class": "B", "length": 120.0, "seed": 3},
+                 terms=(Term("body_acceleration", 1.0), Term("tyre_force_ratio", 1.0)),
+                 reference={"spring": "linear", "damper": "linear", "spring_scale": [1.0, 1.0],
+                            "damper_scale": [1.0, 1.0]})
+    res = cases.run_case(case)
+    land = cases.landscape(res, n=41)
+    assert land.failed == 0
+    i = np.nanargmin(land.value)
+    iy, ix = np.unravel_index(i, land.value.shape)
+    assert res.optimisation.value <= land.value[iy, ix] + 1e-9
+    dx = land.x[1] - land.x[0]
+    assert abs(res.x[0] - land.x[ix]) <= 1.5 * dx and abs(res.x[1] - land.y[iy]) <= 1.5 * dx
+
+
+def test_case6_starts_from_case5_and_honours_the_allowance():
+    prev = cases.run_case(short("hc_nonlinear"))
+    case = short("hc_roll")
+    res = cases.run_case(case, previous=prev)
+    np.testing.assert_allclose(res.start, prev.x)
+    assert res.previous is not None and set(res.previous) == {"body_acceleration", "tyre_force_change", "roll"}
+    cmp = res.comparison
+    # hinge penalty: within the 10 % allowance the loss terms are zero; beyond it they cost w/100 per %
+    assert cmp["comfort_change_percent"] <= 10.0 + 0.5
+    assert cmp["handling_change_percent"] <= 10.0 + 0.5
+    assert res.optimum_metrics.roll_rms <= res.start_metrics.roll_rms + 1e-12
+    loss = res.optimisation.terms["comfort_loss"]
+    assert loss == pytest.approx(max(0.0, cmp["comfort_change_percent"] / 100.0 - 0.1), abs=1e-9)
+
+
+def _preset_dict(name):
+    root = resources.files("lumped") / "data" / "cases"
+    path = next(p for p in root.iterdir() if p.name.endswith(f"_{name}.toml"))
+    return tomllib.loads(path.read_text())
+
+
+@pytest.mark.parametrize("edit, message", [
+    (lambda d: d["objective"].update(terms=[{"name": "body_acceleration", "weight": 0.0},
+                                            {"name": "tyre_force_change", "weight": 0.0}]), "all weights are zero"),
+    (lambda d: d["design"].update(start=[3.0, 1.0]), "outside the bounds"),
+    (lambda d: d["design"].update(lower=[1.5, 0.4]), "outside the bounds"),
+    (lambda d: d.update(colour="blue"), "unknown key"),
+    (lambda d: d["simulation"].update(dt="fast"), "must be a number"),
+    (lambda d: d["design"].update(variables=["spring", "spring_compression"]), "cannot both be variables"),
+    (lambda d: d["optimiser"].update(method="newton"), "must be one of"),
+    (lambda d: d["objective"]["terms"].append({"name": "roll", "weight": 1.0}), "needs the half car"),
+    (lambda d: d["objective"]["terms"].append({"name": "smoothness", "weight": 1.0}), "unknown objective term"),
+])
+def test_bad_case_files_name_the_cause(edit, message):
+    d = copy.deepcopy(_preset_dict("qc_linear_random"))
+    edit(d)
+    with pytest.raises(DataFileError, match=message):
+        cases.case_from_dict(d, "test.toml")
+
+
+def test_unknown_case():
+    with pytest.raises(DataFileError, match="unknown case 'case7'.*qc_linear_chirp"):
+        cases.load_case("case7")
+
+
+def test_a_simulation_diverging_mid_optimisation_is_a_reported_failure(monkeypatch):
+    calls = {"n": 0}
+    original = cases.Problem.simulate
+
+    def flaky(self, x):  # the first design probed away from the start diverges
+        calls["n"] += 1
+        if calls["n"] > 2 and not np.allclose(x, 1.0):
+            raise SimulationError("quarter car simulation diverged at t = 2.5000 s")
+        return original(self, x)
+
+    monkeypatch.setattr(cases.Problem, "simulate", flaky)
+    res = cases.run_case(short("qc_linear_random", duration=4.0))
+    assert not res.optimisation.success
+    assert "diverged at t = 2.5000 s" in res.optimisation.message
