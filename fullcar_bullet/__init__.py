@@ -1,0 +1,31 @@
+"""Full-vehicle verification model of the van in PyBullet (replaces the paper's CarMaker model).
+
+Public API::
+
+    run_manoeuvre(manoeuvre, suspension, vehicle=None, dt=1e-3, recorder=None, shorten=None, seed=None)
+    list_manoeuvres(); load_manoeuvre(name_or_path)
+    build_urdf(vehicle, path); check_urdf(path, vehicle)
+
+Only this package imports pybullet; it does not import mcap, rerun or matplotlib.
+"""
+
+from .manoeuvres import list_manoeuvres, load_manoeuvre
+from .record import SIGNALS, RecordBlock, Recorder, RunHeader, RunRecord
+from .run import UnattainableSpeedError, run_manoeuvre
+from .urdf import build_urdf, check_urdf
+from .world import ModelError
+
+__all__ = [
+    "SIGNALS",
+    "ModelError",
+    "RecordBlock",
+    "Recorder",
+    "RunHeader",
+    "RunRecord",
+    "UnattainableSpeedError",
+    "build_urdf",
+    "check_urdf",
+    "list_manoeuvres",
+    "load_manoeuvre",
+    "run_manoeuvre",
+]

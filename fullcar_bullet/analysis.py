@@ -1,0 +1,99 @@
+"""Analytic reference values of the full car's steady-state handling, from the same vehicle data.
+
+These are the independent estimates that ``tests/test_fullcar_steady_state.py`` compares the multibody model
+with (ISO 4138 constant-radius results), and that the driver uses as its knowledge of the car.
+
+* :func:`bicycle_understeer_gradient` -- linear single-track model (standards.md F):
+  K = m_f / C_f - m_r / C_r [rad/(m/s^2)], with the axle masses m_f, m_r [kg] and the axle cornering
+  stiffnesses C = 2 Ky(Fz_static) [N/rad] of the Magic Formula tyre at the static wheel loads.
+* :func:`roll_gradient` -- steady-state body roll per lateral acceleration from the roll stiffnesses and
+  roll-centre heights, as a small-angle moment balance with three roll angles: the body phi and the two
+  axles phi_f, phi_r (rolled by their tyres' deflection). The body rolls about the axis through the roll
+  centres (h_ra at the sprung CG, h' = h_s - h_ra):
+
+      K_sf (phi - phi_f) + K_sr (phi - phi_r) = m_s h' (a_y + g phi)                     (body)
+      K_ti phi_i = K_si (phi - phi_i) + (m_si h_ri + m_ui h_ui)(a_y + g phi_i),  i = f, r   (axle i)
+
+  with the suspension roll stiffnesses K_sf = k_f t_f^2 / 2 + K_bar,f (wheel-referred front rate k_f at
+  the wheel track t_f), K_sr = k_r T_s^2 / 2 + K_bar,r (rate at the spring seats, spring track T_s), the
+  tyre roll stiffnesses K_ti = k_t t_i^2 / 2, the sprung axle shares m_si and roll-centre heights h_ri, and
+  the unsprung masses m_ui at the wheel-centre heights h_ui. With rigid tyres (K_t -> infinity) and no
+  unsprung masses this is exactly standards.md F's dphi/da_y = m_s h' / (K_sf + K_sr - m_s g h');
+  :func:`rigid_axle_roll_gradient` gives that simpler value too. The roll centres are the vehicle
+  description's, which the full car's joint geometry reproduces (fullcar_bullet.model).
+"""
+
+from __future__ import annotations
+
+import numpy as np
+
+from lumped.suspension_set import SuspensionSet
+from lumped.vehicle import GRAVITY, Vehicle
+
+from .model import VanGeometry
+from .tyre import MagicFormulaTyre
+
+
+def axle_cornering_stiffness(vehicle: Vehicle) -> tuple[float, float]:
+    """(C_f, C_r) [N/rad]: two tyres' Ky at the static wheel loads, front and rear."""
+    tyre = MagicFormulaTyre.from_vehicle_tyre(vehicle.tyre)
+    m = vehicle.mass
+    return (2.0 * tyre.cornering_stiffness(0.5 * m.front_axle_load * GRAVITY),
+            2.0 * tyre.cornering_stiffness(0.5 * m.rear_axle_load * GRAVITY))
+
+
+def bicycle_understeer_gradient(vehicle: Vehicle) -> float:
+    """Understeer gradient K [rad/(m/s^2)] of the linear bicycle model: delta = l / R + K a_y."""
+    c_f, c_r = axle_cornering_stiffness(vehicle)
+    m = vehicle.mass
+    return m.front_axle_load / c_f - m.rear_axle_load / c_r
+
+
+def roll_stiffnesses(vehicle: Vehicle, suspension: SuspensionSet) -> tuple[float, float]:
+    """Suspension roll stiffnesses (K_sf, K_sr) [N m/rad] at the static ride height of ``suspension``
+    (springs' local slope, stops included if engaged, plus the anti-roll bars)."""
+    g = vehicle.geometry
+    front, rear = suspension.front_leg(vehicle), suspension.rear_leg(vehicle)
+    k_f = front.elastic_slope(front.static_travel(vehicle.front_spring_design_load))
+    k_r = rear.elastic_slope(rear.static_travel(vehicle.rear_spring_design_load))
+    bar_f, bar_r = vehicle.front.anti_roll_bar, vehicle.rear.anti_roll_bar
+    return (0.5 * k_f * g.track_front ** 2 + bar_f.roll_stiffness * bar_f.scale,
+            0.5 * k_r * g.rear_spring_track ** 2 + bar_r.roll_stiffness * bar_r.scale)
+
+
+def _roll_axis_height(vehicle: Vehicle) -> tuple[float, float]:
+    """(h_ra, h') [m]: roll axis height under the sprung CG and the CG's height above it."""
+    g = vehicle.geometry
+    a_s = vehicle.sprung_cg_to_front_axle
+    h_ra = g.roll_centre_height_front + (g.roll_centre_height_rear - g.roll_centre_height_front) * a_s / g.wheelbase
+    return h_ra, vehicle.mass.sprung_cg_height - h_ra
+
+
+def rigid_axle_roll_gradient(vehicle: Vehicle, suspension: SuspensionSet) -> float:
+    """standards.md F: dphi/da_y = m_s h' / (K_sf + K_sr - m_s g h') [rad/(m/s^2)] (rigid tyres)."""
+    k_sf, k_sr = roll_stiffnesses(vehicle, suspension)
+    m_s = vehicle.mass.sprung
+    _, h1 = _roll_axis_height(vehicle)
+    return m_s * h1 / (k_sf + k_sr - m_s * GRAVITY * h1)
+
+
+def roll_gradient(vehicle: Vehicle, suspension: SuspensionSet) -> float:
+    """Body roll gradient dphi/da_y [rad/(m/s^2)] with tyre compliance and unsprung masses (module
+    docstring)."""
+    g, m, kt = vehicle.geometry, vehicle.mass, vehicle.tyre.vertical_stiffness
+    geo = VanGeometry.from_vehicle(vehicle)
+    k_sf, k_sr = roll_stiffnesses(vehicle, suspension)
+    k_tf, k_tr = 0.5 * kt * g.track_front ** 2, 0.5 * kt * g.track_rear ** 2
+    _, h1 = _roll_axis_height(vehicle)
+    grav = GRAVITY
+    # overturning mass moments of each axle slice [kg m]: sprung share at the roll centre, unsprung at the hubs
+    q_f = m.sprung_front * g.roll_centre_height_front + 2.0 * m.unsprung_front_corner * geo.front.wheel_z
+    q_r = m.sprung_rear * g.roll_centre_height_rear + m.unsprung_rear_axle * geo.rear.wheel_z
+    # unknowns (phi, phi_f, phi_r); right-hand side per unit a_y
+    a = np.array([
+        [k_sf + k_sr - m.sprung * grav * h1, -k_sf, -k_sr],
+        [-k_sf, k_tf + k_sf - q_f * grav, 0.0],
+        [-k_sr, 0.0, k_tr + k_sr - q_r * grav],
+    ])
+    b = np.array([m.sprung * h1, q_f, q_r])
+    return float(np.linalg.solve(a, b)[0])

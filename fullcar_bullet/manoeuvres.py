@@ -1,0 +1,493 @@
+"""Manoeuvre data files: strict loading, and the ISO 3888 course layouts.
+
+A manoeuvre is a small TOML file with a ``type`` tag (``double_lane_change``, ``fishhook``,
+``combined``, ``steady_state_circle``); the shipped ones are in ``fullcar_bullet/data/manoeuvres/``.
+Every table has a fixed set of keys with types, units (in the key name) and ranges; unknown keys,
+missing required keys and out-of-range values raise :class:`lumped.errors.DataFileError` naming the key
+and the file. Each file carries an ``interpretations`` list stating how it reads the standard.
+
+Course layouts (standards.md D; b = the vehicle's overall width, y to the left, x along the course from
+the first gate):
+
+* ISO 3888-1 double lane change: lane 1 (0-15 m) 1.1 b + 0.25 wide, lane change (15-45 m), lane 3
+  (45-70 m) 1.2 b + 0.25 wide, lane change (70-95 m), lane 5 (95-125 m, sections 5 and 6) 1.3 b + 0.25
+  wide. Lanes 1 and 5 share their right-hand boundary. Lateral offset: the right-hand boundary of lane 3
+  lies 3.5 m to the left of the right-hand boundary of lane 1 (the reading of one public implementation;
+  Chrono's demo instead puts the near edge of lane 3 3.5 m from the lane-1 centre line, which is 1.1 m
+  more; the standard's figure could not be checked -- an interpretation).
+* ISO 3888-2 obstacle avoidance: lane 1 (0-12 m) 1.1 b + 0.25, change (12-25.5 m), lane 3 (25.5-36.5 m)
+  b + 1, change (36.5-49 m), lane 5 (49-61 m) max(1.3 b + 0.25, 3 m); a 1 m gap between the left edge of
+  lane 1 and the right edge of lane 3; lanes 1 and 5 share the right boundary.
+
+Cones stand at the start, the middle and the end of every gated lane on both boundaries, with their bases
+tangent to the boundary (outside the lane). Reference path: by default the smoothest line through the
+gates (:meth:`Course.racing_line`: least bending energy with the wheels a margin inside every lane), as a
+driver uses the lane widths; the lane-centre path of Chrono's demo (the cubic of its Bezier construction,
+y = y0 + (y1 - y0)(3u^2 - 2u^3)) is available but asks for 12-16 m/s^2 at the ends of the lane changes
+at 80 km/h (its curvature jumps to 6 dy / L^2 there), more than a tyre gives. A cone counts as hit when a
+wheel's corner point (the corners of the tyre's contact rectangle: tyre width x static contact length)
+crosses the lane boundary within that cone's share of the boundary (half-way to its neighbours) -- the
+simulation stand-in for a displaced cone.
+"""
+
+from __future__ import annotations
+
+import math
+import tomllib
+from dataclasses import dataclass
+from importlib import resources
+from pathlib import Path
+from typing import Any
+
+import numpy as np
+
+from lumped.errors import DataFileError
+
+from .driver import Path as RefPath
+
+MANOEUVRE_TYPES = ("double_lane_change", "fishhook", "combined", "steady_state_circle")
+LAYOUTS = ("iso3888_1", "iso3888_2")
+MPH = 0.44704  # m/s per mph
+KMH = 1.0 / 3.6  # m/s per km/h
+
+_REQUIRED = object()
+
+
+@dataclass(frozen=True)
+class F:
+    """Field spec: kind ("float", "int", "str", "bool", "floats", "strs"), range or choices, default."""
+
+    kind: str
+    lo: float = -math.inf
+    hi: float = math.inf
+    default: Any = _REQUIRED
+    choices: tuple = ()
+
+
+_DRIVER = {
+    "preview_time_s": F("float", 0.05, 3.0, 0.6),
+    "min_preview_m": F("float", 1.0, 50.0, 6.0),
+    "feedforward_time_s": F("float", 0.0, 1.0, 0.25),
+}
+_SIMULATION = {
+    "sample_dt_s": F("float", 1e-3, 0.05, 0.01),
+    "rays_per_wheel": F("int", 1, 15, 1),
+}
+_COURSE = {
+    "layout": F("str", choices=LAYOUTS),
+    "run_in_m": F("float", 10.0, 2000.0, 60.0),
+    "run_out_m": F("float", 5.0, 2000.0, 40.0),
+    "cone_base_diameter_m": F("float", 0.05, 1.0, 0.3),
+    "path": F("str", choices=("racing_line", "lane_centres"), default="racing_line"),
+    "path_margin_m": F("float", 0.0, 1.0, 0.15),
+}
+_SPEED_DLC = {
+    "entry_kmh": F("float", 5.0, 200.0),
+    "mode": F("str", choices=("hold", "coast")),
+}
+SCHEMAS: dict[str, dict[str, dict[str, F]]] = {
+    "double_lane_change": {
+        "course": _COURSE,
+        "speed": _SPEED_DLC,
+        "driver": _DRIVER,
+        "simulation": _SIMULATION,
+    },
+    "fishhook": {
+        "sis": {
+            "speed_mph": F("float", 5.0, 100.0),
+            "handwheel_rate_dps": F("float", 0.5, 200.0),
+            "max_handwheel_deg": F("float", 10.0, 1000.0),
+            "fit_ay_min_g": F("float", 0.0, 1.0),
+            "fit_ay_max_g": F("float", 0.05, 1.5),
+            "target_ay_g": F("float", 0.05, 1.0),
+            "stop_ay_g": F("float", 0.05, 1.5),
+            "directions": F("strs", choices=("left", "right")),
+            "run_in_s": F("float", 0.5, 30.0, 2.0),
+        },
+        "fishhook": {
+            "steering_scalar": F("float", 0.5, 20.0),
+            "handwheel_rate_dps": F("float", 10.0, 3000.0),
+            "roll_rate_threshold_dps": F("float", 0.0, 50.0),
+            "max_dwell_s": F("float", 0.05, 5.0),
+            "hold_s": F("float", 0.1, 20.0),
+            "return_s": F("float", 0.1, 20.0),
+            "end_s": F("float", 0.0, 20.0, 1.0),
+            "entry_speeds_mph": F("floats", 5.0, 100.0),
+            "sequences": F("strs", choices=("left_right", "right_left")),
+            "run_in_s": F("float", 0.5, 30.0, 2.0),
+            "two_wheel_lift_in": F("float", 0.0, 20.0),
+        },
+        "simulation": _SIMULATION,
+    },
+    "combined": {
+        "road": {"start_m": F("float", 0.0, 1000.0, 20.0), "friction": F("float", 0.05, 2.0, 1.0)},
+        "course": {**_COURSE, "gap_m": F("float", 0.0, 1000.0, 30.0)},
+        "speed": {"entry_kmh": F("float", 5.0, 200.0)},
+        "stop": {"deceleration_mps2": F("float", 0.5, 9.0), "standstill_s": F("float", 0.5, 30.0),
+                 "gap_m": F("float", 0.0, 500.0, 10.0)},
+        "driver": _DRIVER,
+        "simulation": {**_SIMULATION, "road_dx_m": F("float", 0.01, 0.5, 0.05),
+                       "road_dy_m": F("float", 0.05, 2.0, 0.25)},
+    },
+    "steady_state_circle": {
+        "circle": {
+            "radius_m": F("float", 10.0, 1000.0),
+            "direction": F("str", choices=("left", "right")),
+            "lateral_accelerations_mps2": F("floats", 0.05, 15.0),
+            "settle_s": F("float", 0.5, 60.0),
+            "measure_s": F("float", 0.2, 60.0),
+            "fit_max_mps2": F("float", 0.1, 15.0),
+            "max_lateral_error_m": F("float", 0.1, 20.0, 2.0),
+        },
+        "driver": _DRIVER,
+        "simulation": _SIMULATION,
+    },
+}
+# the road table of "combined" is open: everything but start_m/friction is a lumped.roads description
+_OPEN_TABLES = {("combined", "road")}
+_TOP = {"type", "name", "description", "interpretations"}
+
+
+@dataclass(frozen=True)
+class Manoeuvre:
+    """A validated manoeuvre: ``type``, ``name``, ``tables`` (table -> key -> value, SI units as named in
+    the key), ``road`` (the lumped.roads table of a combined run, or None) and the file it came from."""
+
+    type: str
+    name: str
+    description: str
+    interpretations: tuple[str, ...]
+    tables: dict[str, dict[str, Any]]
+    road: dict | None
+    source: str
+
+    def __getitem__(self, table: str) -> dict[str, Any]:
+        return self.tables[table]
+
+    def to_dict(self) -> dict:
+        d = {"type": self.type, "name": self.name, "description": self.description,
+             "interpretations": list(self.interpretations)}
+        for k, t in self.tables.items():
+            d[k] = dict(t)
+        if self.road is not None:
+            d["road"] = {**self.road, **self.tables.get("road", {})}
+        return d
+
+
+def _fail(source: str, key: str, msg: str):
+    raise DataFileError(f"{source}: [{key}] {msg}")
+
+
+def _value(spec: F, value, source: str, key: str):
+    def number(v):
+        if isinstance(v, bool) or not isinstance(v, (int, float)):
+            _fail(source, key, f"must be a number, got {v!r}")
+        v = float(v)
+        if not math.isfinite(v) or not (spec.lo <= v <= spec.hi):
+            _fail(source, key, f"value {v} outside the allowed range [{spec.lo}, {spec.hi}]")
+        return v
+
+    if spec.kind == "float":
+        return number(value)
+    if spec.kind == "int":
+        if isinstance(value, bool) or not isinstance(value, int):
+            _fail(source, key, f"must be an integer, got {value!r}")
+        if not (spec.lo <= value <= spec.hi):
+            _fail(source, key, f"value {value} outside the allowed range [{spec.lo}, {spec.hi}]")
+        return value
+    if spec.kind == "str":
+        if not isinstance(value, str):
+            _fail(source, key, f"must be a string, got {value!r}")
+        if spec.choices and value not in spec.choices:
+            _fail(source, key, f"must be one of {', '.join(spec.choices)}, got {value!r}")
+        return value
+    if spec.kind == "floats":
+        if not isinstance(value, list) or not value:
+            _fail(source, key, f"must be a non-empty list of numbers, got {value!r}")
+        return tuple(number(v) for v in value)
+    if spec.kind == "strs":
+        if not isinstance(value, list) or not value:
+            _fail(source, key, f"must be a non-empty list of strings, got {value!r}")
+        for v in value:
+            if not isinstance(v, str) or (spec.choices and v not in spec.choices):
+                _fail(source, key, f"entries must be one of {', '.join(spec.choices)}, got {v!r}")
+        return tuple(value)
+    raise AssertionError(spec.kind)
+
+
+def parse_manoeuvre(data: dict, source: str = "<dict>") -> Manoeuvre:
+    """Validate a manoeuvre given as plain data (see the module docstring)."""
+    if not isinstance(data, dict):
+        raise DataFileError(f"{source}: a manoeuvre must be a table, got {type(data).__name__}")
+    kind = data.get("type")
+    if kind not in MANOEUVRE_TYPES:
+        _fail(source, "type", f"must be one of {', '.join(MANOEUVRE_TYPES)}, got {kind!r}")
+    schema = SCHEMAS[kind]
+    unknown = sorted(set(data) - _TOP - set(schema))
+    if unknown:
+        _fail(source, "top level", f"unknown key(s) {', '.join(unknown)} for type {kind!r}; allowed: "
+                                   f"{', '.join(sorted(_TOP | set(schema)))}")
+    name = data.get("name", Path(source).stem)
+    description = data.get("description", "")
+    interpretations = data.get("interpretations", [])
+    if not isinstance(name, str) or not isinstance(description, str):
+        _fail(source, "name", "name and description must be strings")
+    if not isinstance(interpretations, list) or not all(isinstance(s, str) for s in interpretations):
+        _fail(source, "interpretations", "must be a list of strings")
+    tables: dict[str, dict] = {}
+    road = None
+    for tname, fields in schema.items():
+        raw = data.get(tname, {})
+        if not isinstance(raw, dict):
+            _fail(source, tname, "must be a table")
+        if (kind, tname) in _OPEN_TABLES:
+            road = {k: v for k, v in raw.items() if k not in fields}
+            if "type" not in road:
+                _fail(source, tname, "needs a lumped.roads description with a 'type' key")
+            raw = {k: v for k, v in raw.items() if k in fields}
+        else:
+            extra = sorted(set(raw) - set(fields))
+            if extra:
+                _fail(source, tname, f"unknown key(s) {', '.join(extra)}; allowed: {', '.join(sorted(fields))}")
+        out = {}
+        for key, spec in fields.items():
+            full = f"{tname}.{key}"
+            if key in raw:
+                out[key] = _value(spec, raw[key], source, full)
+            elif spec.default is _REQUIRED:
+                _fail(source, full, "missing key")
+            else:
+                out[key] = spec.default
+        tables[tname] = out
+    if kind == "fishhook":
+        sis = tables["sis"]
+        if not sis["fit_ay_min_g"] < sis["target_ay_g"] <= sis["fit_ay_max_g"] < sis["stop_ay_g"]:
+            _fail(source, "sis", "need fit_ay_min_g < target_ay_g <= fit_ay_max_g < stop_ay_g")
+    if kind == "steady_state_circle":
+        acc = tables["circle"]["lateral_accelerations_mps2"]
+        if list(acc) != sorted(set(acc)):
+            _fail(source, "circle.lateral_accelerations_mps2", "must be strictly increasing")
+        if sum(a <= tables["circle"]["fit_max_mps2"] for a in acc) < 3:
+            _fail(source, "circle.fit_max_mps2", "at least 3 steps must lie in the fitted (linear) range")
+    if road is not None:
+        from lumped.roads import road_from_dict
+
+        try:
+            road_from_dict(road)  # validated now, built at run time with the vehicle's track
+        except ValueError as e:
+            if "track_width" not in str(e):
+                _fail(source, "road", str(e))
+    return Manoeuvre(type=kind, name=name, description=description, interpretations=tuple(interpretations),
+                     tables=tables, road=road, source=source)
+
+
+def _data_dir() -> Path:
+    return Path(str(resources.files("fullcar_bullet") / "data" / "manoeuvres"))
+
+
+def list_manoeuvres() -> list[str]:
+    """Names of the shipped manoeuvres."""
+    return sorted(p.stem for p in _data_dir().glob("*.toml"))
+
+
+def load_manoeuvre(name_or_path: str | Path | dict) -> Manoeuvre:
+    """A shipped manoeuvre by name, a TOML file, or a dict; validated strictly."""
+    if isinstance(name_or_path, Manoeuvre):
+        return name_or_path
+    if isinstance(name_or_path, dict):
+        return parse_manoeuvre(name_or_path)
+    p = Path(name_or_path)
+    if not p.suffix and not p.exists():
+        shipped = _data_dir() / f"{p.name}.toml"
+        if not shipped.is_file():
+            raise DataFileError(f"unknown manoeuvre {str(name_or_path)!r}; shipped: {', '.join(list_manoeuvres())}")
+        p = shipped
+    if not p.is_file():
+        raise DataFileError(f"{p}: manoeuvre file not found")
+    try:
+        data = tomllib.loads(p.read_text())
+    except tomllib.TOMLDecodeError as e:
+        raise DataFileError(f"{p}: not valid TOML ({e})") from None
+    return parse_manoeuvre(data, str(p))
+
+
+# ------------------------------------------------------------------------------------------------------
+# ISO 3888 courses
+
+@dataclass(frozen=True)
+class Gate:
+    """A gated lane from x0 to x1 [m] between boundaries y_right < y_left [m]; ``cones`` indexes the course's
+    cone list as (right-side cone indices, left-side cone indices)."""
+
+    x0: float
+    x1: float
+    y_right: float
+    y_left: float
+    cones_right: tuple[int, ...]
+    cones_left: tuple[int, ...]
+
+    @property
+    def centre(self) -> float:
+        return 0.5 * (self.y_right + self.y_left)
+
+
+@dataclass(frozen=True, eq=False)
+class Course:
+    """Gates, cones (K, 2) [m] and the lane-centre reference path of an ISO 3888 course placed at x_start."""
+
+    layout: str
+    gates: tuple[Gate, ...]
+    cones: np.ndarray
+    x_start: float
+    x_end: float
+
+    def centre_line(self, x):
+        """Lane-centre path y(x) [m] with dy/dx and d2y/dx2 (for :meth:`driver.Path.from_function`)."""
+        x = np.asarray(x, float)
+        y = np.full_like(x, self.gates[0].centre)
+        d1 = np.zeros_like(x)
+        d2 = np.zeros_like(x)
+        for a, b in zip(self.gates[:-1], self.gates[1:]):
+            length = b.x0 - a.x1
+            u = (x - a.x1) / length
+            inside = (u > 0.0) & (u < 1.0)
+            dy = b.centre - a.centre
+            y = np.where(u >= 1.0, b.centre, y)
+            y = np.where(inside, a.centre + dy * (3 * u ** 2 - 2 * u ** 3), y)
+            d1 = np.where(inside, dy * (6 * u - 6 * u ** 2) / length, d1)
+            d2 = np.where(inside, dy * (6 - 12 * u) / length ** 2, d2)
+        return y, d1, d2
+
+    def path(self, x0: float, x1: float) -> RefPath:
+        """The lane-centre path (Chrono's reference) from x0 to x1 [m]."""
+        return RefPath.from_function(self.centre_line, x0, x1)
+
+    def racing_line(self, x0: float, x1: float, half_width: float, margin: float, ahead: float = 0.0,
+                    behind: float = 0.0, spacing: float = 1.0) -> RefPath:
+        """The smoothest CG path through the gates: minimum bending energy (integral of y''^2) subject to
+        the CG staying ``half_width + margin`` [m] inside every gated lane's boundaries while either axle is
+        in the lane (the front axle is ``ahead`` [m] of the CG, the rear axle ``behind`` [m]; a narrow
+        corridor that long keeps the heading, and with it the axles' sideways offset, small). The first
+        lane's corridor extends back to x0, the last one's forward to x1 [m], so the path runs straight
+        before and after the course. A box-constrained QP (projected Newton); the result is interpolated
+        by a cubic spline, so its curvature is continuous."""
+        from scipy.interpolate import CubicSpline
+        from scipy.sparse import diags
+
+        n = int(math.ceil((x1 - x0) / spacing)) + 1
+        x = np.linspace(x0, x1, n)
+        h = x[1] - x[0]
+        lb = np.full(n, -np.inf)
+        ub = np.full(n, np.inf)
+        inset = half_width + margin
+        first, last = self.gates[0], self.gates[-1]
+        for g in self.gates:
+            lo = x0 if g is first else g.x0 - ahead
+            hi = x1 if g is last else g.x1 + behind
+            w = (x >= lo) & (x <= hi)
+            if g.y_left - g.y_right <= 2.0 * inset:
+                raise ValueError(f"lane {g.x0:.1f}-{g.x1:.1f} m is too narrow for the vehicle and margin")
+            lb[w] = g.y_right + inset
+            ub[w] = g.y_left - inset
+        d2 = diags([np.ones(n - 2), -2.0 * np.ones(n - 2), np.ones(n - 2)], [0, 1, 2], shape=(n - 2, n)) / h ** 2
+        centre = self.centre_line(x)[0]
+        reg = 1e-6  # a tiny pull to the lane centres makes the optimum unique (d2 has a null space)
+        hess = (d2.T @ d2 + reg * diags([np.ones(n)], [0])).tocsr()
+        y = _box_qp(hess, reg * centre, lb, ub, np.clip(centre, lb, ub))
+        spline = CubicSpline(x, y)
+
+        def f(xs):
+            return spline(xs), spline(xs, 1), spline(xs, 2)
+
+        return RefPath.from_function(f, x0, x1)
+
+    def hits(self, points) -> set[int]:
+        """Indices of the cones whose share of a lane boundary the points (iterable of (x, y)) violate."""
+        hit = set()
+        for px, py in points:
+            for g in self.gates:
+                if not (g.x0 <= px <= g.x1):
+                    continue
+                if py > g.y_left:
+                    hit.add(self._nearest(g.cones_left, px))
+                elif py < g.y_right:
+                    hit.add(self._nearest(g.cones_right, px))
+        return hit
+
+    def _nearest(self, cones: tuple[int, ...], px: float) -> int:
+        return min(cones, key=lambda k: abs(self.cones[k, 0] - px))
+
+
+def _box_qp(hess, b, lb, ub, y, max_iter: int = 500):
+    """min 1/2 y'Hy - b'y subject to lb <= y <= ub (H sparse, positive definite): projected Newton with an
+    Armijo search along the projection arc (Bertsekas 1982). Ends when the iterate stops moving."""
+    from scipy.sparse.linalg import spsolve
+
+    def f(v):
+        return 0.5 * v @ (hess @ v) - b @ v
+
+    for _ in range(max_iter):
+        g = hess @ y - b
+        active = ((y <= lb + 1e-12) & (g > 0.0)) | ((y >= ub - 1e-12) & (g < 0.0))
+        free = ~active
+        d = np.zeros_like(y)
+        d[free] = spsolve(hess[free][:, free].tocsc(), -g[free])
+        t, f0 = 1.0, f(y)
+        while True:
+            y_new = np.clip(y + t * d, lb, ub)
+            if f(y_new) <= f0 + 1e-4 * (g @ (y_new - y)) or t < 1e-10:
+                break
+            t *= 0.5
+        if np.max(np.abs(y_new - y)) < 1e-12:
+            return y_new
+        y = y_new
+    raise RuntimeError("racing line: the box-constrained QP did not converge")
+
+
+def iso3888_course(layout: str, vehicle_width: float, x_start: float, cone_base_diameter: float) -> Course:
+    """The course of ``layout`` for a vehicle of overall width ``vehicle_width`` b [m], first gate at
+    ``x_start`` [m], lane 1 centred on y = 0 (see the module docstring for the layouts)."""
+    b = vehicle_width
+    if layout == "iso3888_1":
+        w1, w3, w5 = 1.1 * b + 0.25, 1.2 * b + 0.25, 1.3 * b + 0.25
+        spans = ((0.0, 15.0), (45.0, 70.0), (95.0, 125.0))
+        r1 = -0.5 * w1
+        r3 = r1 + 3.5
+        lanes = ((r1, r1 + w1), (r3, r3 + w3), (r1, r1 + w5))
+    elif layout == "iso3888_2":
+        w1, w3, w5 = 1.1 * b + 0.25, b + 1.0, max(1.3 * b + 0.25, 3.0)
+        spans = ((0.0, 12.0), (25.5, 36.5), (49.0, 61.0))
+        r1 = -0.5 * w1
+        r3 = 0.5 * w1 + 1.0
+        lanes = ((r1, r1 + w1), (r3, r3 + w3), (r1, r1 + w5))
+    else:
+        raise ValueError(f"unknown course layout {layout!r}; use one of {LAYOUTS}")
+    rc = 0.5 * cone_base_diameter
+    cones: list[tuple[float, float]] = []
+    gates = []
+    for (x0, x1), (yr, yl) in zip(spans, lanes):
+        xs = (x_start + x0, x_start + 0.5 * (x0 + x1), x_start + x1)
+        right = []
+        left = []
+        for x in xs:
+            right.append(len(cones))
+            cones.append((x, yr - rc))
+            left.append(len(cones))
+            cones.append((x, yl + rc))
+        gates.append(Gate(x_start + x0, x_start + x1, yr, yl, tuple(right), tuple(left)))
+    return Course(layout, tuple(gates), np.array(cones), x_start, x_start + spans[-1][1])
+
+
+def wheel_corner_points(wheel_poses, half_width: float, half_lengths) -> list[tuple[float, float]]:
+    """The corners (x, y) [m] of the four tyres' contact rectangles: centre +- ``half_lengths[i]`` along the
+    wheel heading +- ``half_width`` along the axle (poses as x, y, z, qx, qy, qz, qw)."""
+    pts = []
+    for (px, py, _, qx, qy, qz, qw), hl in zip(wheel_poses, half_lengths):
+        ax, ay = 2.0 * (qx * qy - qw * qz), 1.0 - 2.0 * (qx * qx + qz * qz)  # wheel axis (y), horizontal part
+        n = math.hypot(ax, ay)
+        hx, hy = ay / n, -ax / n  # heading
+        lx, ly = -hy, hx
+        for sl in (-hl, hl):
+            for sw in (-half_width, half_width):
+                pts.append((px + sl * hx + sw * lx, py + sl * hy + sw * ly))
+    return pts

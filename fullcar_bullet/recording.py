@@ -1,0 +1,142 @@
+"""Turning the simulation's samples into the run record of :mod:`fullcar_bullet.record`.
+
+A :class:`Session` collects one sample per ``sample_dt``, hands a :class:`~fullcar_bullet.record.RecordBlock`
+to the recorder about every 0.25 s of simulated time, and builds the :class:`~fullcar_bullet.record.RunRecord`
+at the end -- also when the run fails, with ``completed = False`` and the error text (record.py's contract).
+"""
+
+from __future__ import annotations
+
+import math
+
+import numpy as np
+
+from .record import SIGNALS, RecordBlock, RunHeader, RunRecord
+
+BLOCK_DURATION = 0.25  # s of simulated time per block
+# signals this package adds to record.SIGNALS: name -> (unit, shape)
+EXTRA_SIGNALS: dict[str, tuple[str, tuple[int, ...]]] = {
+    "wheel_clearance": ("m", (4,)),   # lowest tyre point above the road (negative: tyre deflected)
+    "steer_left": ("rad", ()),        # actual road-wheel angles
+    "steer_right": ("rad", ()),
+}
+UNITS = {name: unit for name, (unit, _) in {**SIGNALS, **EXTRA_SIGNALS}.items()}
+
+
+def ltr(fz) -> float:
+    """Lateral load transfer ratio (sum right - sum left) / total [-] (record.SIGNALS["ltr"])."""
+    total = fz[0] + fz[1] + fz[2] + fz[3]
+    return (fz[1] + fz[3] - fz[0] - fz[2]) / total if total > 0.0 else 0.0
+
+
+class Session:
+    """One run's recording (possibly several simulation segments one after the other in time)."""
+
+    def __init__(self, header: RunHeader, recorder=None):
+        self.header = header
+        self.recorder = recorder
+        self.block_samples = max(1, int(round(BLOCK_DURATION / header.sample_dt)))
+        self.blocks: list[RecordBlock] = []
+        self.events: list[dict] = []
+        self._rows: list[tuple] = []
+        self._yaw_prev = None
+        self._yaw_offset = 0.0
+        self.t_offset = 0.0
+        if recorder is not None:
+            recorder.begin(header)
+
+    def new_segment(self, label: str, t_end_previous: float) -> None:
+        """Start a new simulation segment (a new world; its time starts at 0) after the previous one."""
+        if self._rows or self.blocks:
+            self.t_offset = t_end_previous + self.header.sample_dt
+        self._yaw_prev = None
+        self.event(0.0, "segment", label=label)
+
+    def event(self, t: float, kind: str, **info) -> None:
+        self.events.append({"t": round(self.t_offset + t, 9), "kind": kind, **info})
+
+    def sample(self, m, steer_handwheel: float, target_speed: float, lateral_error: float) -> None:
+        """Add one sample from a :class:`~fullcar_bullet.sim.Measurement`."""
+        yaw = m.yaw
+        if self._yaw_prev is not None:
+            d = yaw - self._yaw_prev
+            if d > math.pi:
+                self._yaw_offset -= 2 * math.pi
+            elif d < -math.pi:
+                self._yaw_offset += 2 * math.pi
+        self._yaw_prev = yaw
+        self._rows.append((self.t_offset + m.t, m, yaw + self._yaw_offset, steer_handwheel, target_speed,
+                           lateral_error))
+        if len(self._rows) >= self.block_samples:
+            self.flush()
+
+    @property
+    def last_time(self) -> float:
+        if self._rows:
+            return self._rows[-1][0]
+        if self.blocks:
+            return float(self.blocks[-1].t[-1])
+        return 0.0
+
+    def flush(self) -> None:
+        if not self._rows:
+            return
+        rows, self._rows = self._rows, []
+        ms = [r[1] for r in rows]
+        sig = {
+            "x": [m.position[0] for m in ms], "y": [m.position[1] for m in ms], "z": [m.position[2] for m in ms],
+            "roll": [m.roll for m in ms], "pitch": [m.pitch for m in ms], "yaw": [r[2] for r in rows],
+            "roll_rate": [m.roll_rate for m in ms], "pitch_rate": [m.pitch_rate for m in ms],
+            "yaw_rate": [m.yaw_rate for m in ms], "ax": [m.ax for m in ms], "ay": [m.ay for m in ms],
+            "speed": [m.speed for m in ms], "steer_handwheel": [r[3] for r in rows],
+            "steer_road_wheel": [0.5 * (m.steer[0] + m.steer[1]) for m in ms],
+            "Fz": [m.Fz for m in ms], "Fx": [m.Fx for m in ms], "Fy": [m.Fy for m in ms],
+            "travel": [m.travel for m in ms], "wheel_lift": [m.wheel_lift for m in ms],
+            "ltr": [ltr(m.Fz) for m in ms], "lateral_error": [r[5] for r in rows],
+            "target_speed": [r[4] for r in rows], "wheel_clearance": [m.clearance for m in ms],
+            "steer_left": [m.steer[0] for m in ms], "steer_right": [m.steer[1] for m in ms],
+        }
+        block = RecordBlock(
+            t=np.array([r[0] for r in rows]),
+            signals={k: np.asarray(v, dtype=float) for k, v in sig.items()},
+            body_pose=np.array([m.position + m.orientation for m in ms]),
+            wheel_poses=np.array([m.wheel_poses for m in ms]),
+        )
+        self.blocks.append(block)
+        if self.recorder is not None:
+            self.recorder.append(block)
+
+    def finish(self, summary: dict) -> RunRecord:
+        self.flush()
+        record = RunRecord.concatenate(self.header, self.blocks, summary, self.events)
+        if self.recorder is not None:
+            self.recorder.end(record)
+        return record
+
+    def abort(self, error: BaseException, partial_summary: dict | None = None) -> RunRecord:
+        """End the recording of a failed run (completed = False, the error text) and return the record."""
+        self.flush()
+        summary = dict(partial_summary or {})
+        summary.update(completed=False, passed=False, error=f"{type(error).__name__}: {error}")
+        record = RunRecord.concatenate(self.header, self.blocks, summary, self.events)
+        if self.recorder is not None:
+            self.recorder.end(record)
+        return record
+
+
+def basic_metrics(t: np.ndarray, s: dict, t0: float = -math.inf, t1: float = math.inf) -> dict:
+    """Peak and RMS roll angle and rate, peak |ay|, minimum tyre load over the window [t0, t1] [s]."""
+    w = (t >= t0) & (t <= t1)
+    if not np.any(w):
+        w = np.ones_like(t, dtype=bool)
+    roll, rate = s["roll"][w], s["roll_rate"][w]
+    return {
+        "peak_roll": float(np.max(np.abs(roll))) if roll.size else 0.0,
+        "rms_roll": float(np.sqrt(np.mean(roll ** 2))) if roll.size else 0.0,
+        "peak_roll_rate": float(np.max(np.abs(rate))) if rate.size else 0.0,
+        "rms_roll_rate": float(np.sqrt(np.mean(rate ** 2))) if rate.size else 0.0,
+        "peak_ay": float(np.max(np.abs(s["ay"][w]))) if roll.size else 0.0,
+        "min_Fz": float(np.min(s["Fz"][w])) if roll.size else 0.0,
+        "metrics_window_start": float(t[w][0]) if roll.size else 0.0,
+        "metrics_window_end": float(t[w][-1]) if roll.size else 0.0,
+    }

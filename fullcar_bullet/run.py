@@ -1,0 +1,699 @@
+"""Running a manoeuvre on the full car: :func:`run_manoeuvre` and one runner per manoeuvre type.
+
+Every run samples the van every ``sample_dt`` (100 Hz by default, a multiple of the physics step) and
+updates the driver, the speed controller and the steering targets at the same instants; between samples
+the physics runs at ``dt`` (1 kHz by default) with the steering targets interpolated linearly (one control
+period of actuator delay). Runs are deterministic: no wall clock, no unseeded random numbers, a fresh
+pybullet world per simulation segment.
+
+``shorten`` (0 < shorten <= 1, None = the full manoeuvre) shortens what does not change the nature of a
+manoeuvre -- run-in and run-out distances, holding times, the number of speed steps -- never the course,
+the steering inputs or the speeds themselves; each runner says what it scales.
+"""
+
+from __future__ import annotations
+
+import math
+from pathlib import Path
+
+import numpy as np
+
+from lumped.errors import SimulationError, SuspoptError
+from lumped.suspension_set import SuspensionSet
+from lumped.vehicle import GRAVITY, Vehicle, load_vehicle
+
+from .analysis import bicycle_understeer_gradient
+from .driver import Path as RefPath
+from .driver import PreviewDriver, SpeedController, ackermann_angles
+from .manoeuvres import KMH, MPH, Manoeuvre, iso3888_course, load_manoeuvre, wheel_corner_points
+from .record import RunHeader, RunRecord
+from .recording import UNITS, Session, basic_metrics
+from .sim import Ground, VanSim
+from .tyre import MagicFormulaTyre
+from .world import road_heightfield
+
+ROLLOVER_ANGLE = math.radians(50.0)  # a run ends here: the body would be about to touch the ground
+SPEED_RAMP = 1.0  # m/s^2: steady-state circle speed steps are ramped at this rate
+
+
+class UnattainableSpeedError(SuspoptError, ValueError):
+    """A requested speed needs more grip than the tyres have (e.g. a circle the van cannot hold)."""
+
+
+def _git_commit() -> str:
+    """The checkout's commit, read from .git without running git (empty if unknown)."""
+    root = Path(__file__).resolve().parents[1] / ".git"
+    try:
+        head = (root / "HEAD").read_text().strip()
+        if head.startswith("ref: "):
+            ref = root / head[5:]
+            if ref.is_file():
+                return ref.read_text().strip()
+            packed = root / "packed-refs"
+            for line in packed.read_text().splitlines() if packed.is_file() else []:
+                if line.endswith(head[5:]):
+                    return line.split()[0]
+            return ""
+        return head
+    except OSError:
+        return ""
+
+
+def _check_shorten(shorten) -> float:
+    if shorten is None:
+        return 1.0
+    if isinstance(shorten, bool) or not isinstance(shorten, (int, float)) or not (0.0 < shorten <= 1.0):
+        raise ValueError(f"shorten must be a number in (0, 1] or None, got {shorten!r}")
+    return float(shorten)
+
+
+def _steps_per_sample(sample_dt: float, dt: float) -> int:
+    n = int(round(sample_dt / dt))
+    if n < 1 or abs(n * dt - sample_dt) > 1e-9 * sample_dt:
+        raise ValueError(f"the sample interval {sample_dt} s must be a multiple of the step dt = {dt} s")
+    return n
+
+
+class _Context:
+    """What every runner needs: vehicle, suspension, step, controller factories, and (after
+    :meth:`start`) the recording session."""
+
+    def __init__(self, m: Manoeuvre, suspension: SuspensionSet, vehicle: Vehicle, dt: float, recorder,
+                 shorten: float, seed):
+        self.m, self.suspension, self.vehicle, self.dt = m, suspension, vehicle, dt
+        self.recorder = recorder
+        self.shorten = shorten
+        self.seed = seed
+        self.n = _steps_per_sample(m["simulation"]["sample_dt_s"], dt)
+        self.sample_dt = self.n * dt
+        self.session: Session | None = None
+        g = vehicle.geometry
+        self.track = 0.5 * (g.track_front + g.track_rear)
+        r0 = vehicle.tyre.unloaded_radius
+        self.half_lengths = []  # static contact half-lengths FL, FR, RL, RR [m]
+        for load in (vehicle.mass.front_axle_load, vehicle.mass.front_axle_load, vehicle.mass.rear_axle_load,
+                     vehicle.mass.rear_axle_load):
+            d = 0.5 * load * GRAVITY / vehicle.tyre.vertical_stiffness
+            self.half_lengths.append(math.sqrt(r0 * r0 - (r0 - d) ** 2))
+
+    def start(self, path=None, cones=None) -> Session:
+        """Open the recording with the run's reference path (M, 2) and cones (K, 2) [m]."""
+        m, v, g = self.m, self.vehicle, self.vehicle.geometry
+        header = RunHeader(
+            manoeuvre=m.name, suspension=self.suspension.name, dt=self.dt, sample_dt=self.sample_dt,
+            units=dict(UNITS),
+            path=np.zeros((0, 2)) if path is None else np.asarray(path, float).reshape(-1, 2),
+            cones=np.zeros((0, 2)) if cones is None else np.asarray(cones, float).reshape(-1, 2),
+            vehicle_box=(g.overall_length, g.overall_width, g.body_height),
+            wheel_radius=v.tyre.unloaded_radius, wheel_width=v.tyre.width,
+            metadata={"manoeuvre": m.to_dict(), "manoeuvre_source": m.source,
+                      "suspension": self.suspension.to_dict(), "vehicle_name": v.name,
+                      "vehicle_file": v.source_file, "vehicle_data": v.raw, "dt": self.dt,
+                      "shorten": self.shorten, "seed": self.seed, "software": _software(),
+                      "git_commit": _git_commit(),
+                      "model": "fullcar_bullet: pybullet multibody, ray-cast MF2002 tyres"})
+        self.session = Session(header, self.recorder)
+        return self.session
+
+    def speed_controller(self) -> SpeedController:
+        d = self.vehicle.driveline
+        return SpeedController(mass=self.vehicle.mass.total, max_tractive_force=d.max_tractive_force,
+                               max_power=d.max_wheel_power, max_brake_force=d.max_brake_force)
+
+    def sim(self, **kw) -> VanSim:
+        return VanSim(self.vehicle, self.suspension, self.dt,
+                      rays_per_wheel=self.m["simulation"]["rays_per_wheel"], **kw)
+
+    def steer(self, delta: float) -> tuple[float, float]:
+        v = self.vehicle
+        return ackermann_angles(delta, v.geometry.wheelbase, v.geometry.track_front, v.steering.ackermann_fraction)
+
+    def course_path(self, course, x0: float, x1: float) -> RefPath:
+        """The reference path through an ISO 3888 course (racing line or lane centres, see manoeuvres)."""
+        c = self.m["course"]
+        if c["path"] == "lane_centres":
+            return course.path(x0, x1)
+        v = self.vehicle
+        g = v.geometry
+        half_width = 0.5 * max(g.track_front, g.track_rear) + 0.5 * v.tyre.width
+        a = v.cg_to_front_axle
+        return course.racing_line(x0, x1, half_width, c["path_margin_m"], ahead=a, behind=g.wheelbase - a)
+
+    def driver(self, path: RefPath) -> PreviewDriver:
+        d = self.m["driver"]
+        v = self.vehicle
+        return PreviewDriver(path, v.geometry.wheelbase, d["preview_time_s"], d["min_preview_m"],
+                             d["feedforward_time_s"], v.steering.max_road_wheel_angle,
+                             understeer_gradient=bicycle_understeer_gradient(v))
+
+    def collected(self, *names: str) -> tuple[np.ndarray, dict]:
+        """Time [s] and the named signals of everything recorded so far."""
+        s = self.session
+        s.flush()
+        t = np.concatenate([b.t for b in s.blocks])
+        return t, {k: np.concatenate([b.signals[k] for b in s.blocks]) for k in names}
+
+
+def _software() -> dict:
+    import pybullet
+
+    try:
+        from importlib.metadata import version
+
+        pkg = version("suspopt")
+    except Exception:  # not installed (running from the checkout)
+        pkg = "checkout"
+    return {"suspopt": pkg, "pybullet_api": str(pybullet.getAPIVersion()), "numpy": np.__version__}
+
+
+def _course(m) -> float:
+    """Direction of the CG velocity [rad] (the heading at very low speed): the driver predicts along it, so a
+    steady sideslip angle does not bias the steering."""
+    vx, vy = m.velocity[0], m.velocity[1]
+    return math.atan2(vy, vx) if vx * vx + vy * vy > 0.25 else m.yaw
+
+
+def _finish(ctx: _Context, summary: dict) -> RunRecord:
+    summary.setdefault("completed", True)
+    return ctx.session.finish(summary)
+
+
+# ------------------------------------------------------------------------------------------------------
+# Double lane change (ISO 3888-1 / ISO 3888-2) and the combined scenario
+
+
+def _course_run(ctx: _Context, course, path: RefPath, entry_speed: float, coast: bool, x_end: float,
+                ground: Ground, stop=None) -> dict:
+    """Drive the path through ``course`` from x = 0 to ``x_end`` (then stop, if ``stop`` is given as
+    (x_brake, deceleration, standstill_s)). Returns the result fields of the summary."""
+    session = ctx.session
+    sim = ctx.sim(ground=ground, start=(0.0, 0.0, 0.0), speed=entry_speed)
+    ratio = ctx.vehicle.steering.ratio
+    driver = ctx.driver(path)
+    speed_ctl = ctx.speed_controller()
+    hit: set[int] = set()
+    front_x = sim.geometry.front.x
+    t_max = 10.0 + 2.0 * (x_end + (0.0 if stop is None else stop[0])) / max(entry_speed, 1.0)
+    if stop is not None:
+        t_max += entry_speed / stop[1] + stop[2]
+    reason = "course completed"
+    t_course = [None, None]
+    brake_start = None
+    stopped_at = None
+    target = entry_speed
+    try:
+        while True:
+            m = sim.measure()
+            x, y = m.position[0], m.position[1]
+            delta = driver.steer(x, y, _course(m), m.speed)
+            if t_course[0] is None and x + front_x >= course.x_start:
+                t_course[0] = m.t
+            if t_course[1] is None and x >= course.x_end:
+                t_course[1] = m.t
+            accel = 0.0
+            if stop is not None and x >= stop[0]:
+                if brake_start is None:
+                    brake_start = (m.t, m.speed)
+                    session.event(m.t, "braking", speed=m.speed)
+                target = max(0.0, brake_start[1] - stop[1] * (m.t - brake_start[0]))
+                accel = -stop[1] if target > 0.0 else 0.0
+            if coast and x + front_x >= course.x_start and brake_start is None:
+                drive = brake = 0.0
+                target = float("nan")
+            else:
+                drive, brake = speed_ctl(target, m.speed, ctx.sample_dt, accel)
+            session.sample(m, delta * ratio, target, driver.lateral_error)
+            for k in sorted(course.hits(wheel_corner_points(m.wheel_poses, 0.5 * ctx.vehicle.tyre.width,
+                                                             ctx.half_lengths)) - hit):
+                hit.add(k)
+                session.event(m.t, "cone_hit", cone=int(k))
+            if abs(m.roll) > ROLLOVER_ANGLE:
+                reason = "rollover"
+                session.event(m.t, "rollover", roll=m.roll)
+                break
+            if abs(driver.lateral_error) > 8.0:
+                reason = "left the course"
+                session.event(m.t, "left_course", lateral_error=driver.lateral_error)
+                break
+            if stop is None and x >= x_end:
+                break
+            if stop is not None and brake_start is not None and target == 0.0:
+                if stopped_at is None and m.speed < 0.05:
+                    stopped_at = m.t
+                    session.event(m.t, "standstill")
+                if stopped_at is not None and m.t - stopped_at >= stop[2]:
+                    break
+            if not coast and m.speed < 0.5 and brake_start is None:
+                reason = "stalled"
+                break
+            if m.t > t_max:
+                reason = "time limit"
+                break
+            left, right = ctx.steer(delta)
+            sim.set_controls(left, right, drive, brake)
+            sim.advance(ctx.n)
+        result = {"cones_hit": len(hit), "termination": reason,
+                  "entry_speed": entry_speed, "course_entry_time": t_course[0] if t_course[0] is not None else -1.0,
+                  "course_exit_time": t_course[1] if t_course[1] is not None else -1.0}
+        if stop is not None:
+            result["stopped"] = stopped_at is not None
+            if stopped_at is not None:
+                result["standstill_time"] = session.t_offset + stopped_at
+        ok = reason == "course completed" and not hit and (stop is None or stopped_at is not None)
+        result["passed"] = bool(ok)
+        return result
+    finally:
+        sim.close()
+
+
+def _standstill_check(record_t, s, t_stop: float) -> dict:
+    """Speed and longitudinal-acceleration scatter after standstill (chatter check)."""
+    w = record_t >= t_stop
+    if not np.any(w):
+        return {}
+    return {"standstill_max_speed": float(np.max(s["speed"][w])),
+            "standstill_ax_std": float(np.std(s["ax"][w]))}
+
+
+def _run_dlc(ctx: _Context) -> RunRecord:
+    """ISO 3888-1 / -2 on a flat road. shorten scales the run-in (>= 20 m) and run-out (>= 10 m)."""
+    m = ctx.m
+    c, sp = m["course"], m["speed"]
+    run_in = max(20.0, c["run_in_m"] * ctx.shorten)
+    run_out = max(10.0, c["run_out_m"] * ctx.shorten)
+    course = iso3888_course(c["layout"], ctx.vehicle.geometry.overall_width, run_in, c["cone_base_diameter_m"])
+    x_end = course.x_end + run_out
+    path = ctx.course_path(course, -20.0, x_end + 60.0)
+    ctx.start(path.as_array(), course.cones).new_segment(m.name, 0.0)
+    res = _course_run(ctx, course, path, sp["entry_kmh"] * KMH, sp["mode"] == "coast", x_end, Ground())
+    t, sig = ctx.collected("roll", "roll_rate", "ay", "Fz")
+    t1 = res["course_exit_time"] + 1.0 if res["course_exit_time"] >= 0 else math.inf
+    summary = basic_metrics(t, sig, max(res["course_entry_time"], 0.0), t1)
+    summary.update(res)
+    return _finish(ctx, summary)
+
+
+def _run_combined(ctx: _Context) -> RunRecord:
+    """The paper's combined ride-and-handling scenario: an irregular road with a disturbance (a heightfield
+    from lumped.roads), a gap, an ISO 3888-1 double lane change, then a stop and a standstill hold.
+    shorten scales the road length (>= 100 m) and the standstill hold (>= half of it)."""
+    from lumped.roads import road_from_dict
+
+    m = ctx.m
+    rd, c, st = m["road"], m["course"], m["stop"]
+    road_data = dict(m.road)
+    if ctx.seed is not None and "seed" in road_data:
+        road_data["seed"] = int(ctx.seed)
+    if ctx.shorten < 1.0 and "length" in road_data:
+        road_data["length"] = max(100.0, float(road_data["length"]) * ctx.shorten)
+    try:
+        road = road_from_dict(road_data, context={"track_width": ctx.track})
+    except ValueError as e:
+        raise SuspoptError(f"{m.source}: [road] {e}") from None
+    x_road = rd["start_m"]
+    x_course = x_road + road.length + c["gap_m"]
+    course = iso3888_course(c["layout"], ctx.vehicle.geometry.overall_width, x_course, c["cone_base_diameter_m"])
+    v0 = m["speed"]["entry_kmh"] * KMH
+    x_brake = course.x_end + st["gap_m"]
+    x_stop = x_brake + v0 * v0 / (2.0 * st["deceleration_mps2"])
+    path = ctx.course_path(course, -20.0, x_stop + 80.0)
+    sim_cfg = m["simulation"]
+    ys = course.cones[:, 1]
+    # one heightfield under the whole drive (flat outside the road), from behind the start to past the stop
+    hf = road_heightfield(road, x_road, x_stop + 40.0, float(ys.min()) - 4.0, float(ys.max()) + 4.0, ctx.track,
+                          dx=sim_cfg["road_dx_m"], dy=sim_cfg["road_dy_m"])
+    hf = _extend_back(hf, -30.0)
+    ctx.start(path.as_array(), course.cones).new_segment(m.name, 0.0)
+    hold = st["standstill_s"] * max(ctx.shorten, 0.5)
+    res = _course_run(ctx, course, path, v0, False, x_stop, Ground(hf, rd["friction"]),
+                      stop=(x_brake, st["deceleration_mps2"], hold))
+    t, sig = ctx.collected("roll", "roll_rate", "ay", "Fz", "speed", "ax", "x")
+    summary = basic_metrics(t, sig)
+    summary.update(res)
+    summary["road_length"] = float(road.length)
+    xs = sig["x"]
+    for name, w in (("road", (xs >= x_road) & (xs <= x_road + road.length)),
+                    ("dlc", (xs >= course.x_start) & (xs <= course.x_end))):
+        if np.any(w):
+            summary[f"peak_roll_{name}"] = float(np.max(np.abs(sig["roll"][w])))
+            summary[f"rms_roll_{name}"] = float(np.sqrt(np.mean(sig["roll"][w] ** 2)))
+            summary[f"min_Fz_{name}"] = float(np.min(sig["Fz"][w]))
+    if res.get("stopped"):
+        summary.update(_standstill_check(t, sig, res["standstill_time"]))
+    return _finish(ctx, summary)
+
+
+def _extend_back(hf, x_new_start: float):
+    """Prepend flat (zero-height) rows so the heightfield starts at ``x_new_start`` [m]."""
+    from .world import HeightfieldSpec
+
+    n_extra = int(round((hf.x0 - x_new_start) / hf.dx))
+    if n_extra <= 0:
+        return hf
+    h = np.vstack([np.zeros((n_extra, hf.h.shape[1])), hf.h])
+    return HeightfieldSpec(x0=hf.x0 - n_extra * hf.dx, y0=hf.y0, dx=hf.dx, dy=hf.dy, h=h)
+
+
+# ------------------------------------------------------------------------------------------------------
+# Steady-state circular driving (ISO 4138, constant radius)
+
+
+def _fit_gradient(ay: np.ndarray, y: np.ndarray) -> tuple[float, float]:
+    """(slope of a straight-line fit, slope at ay = 0 of a quadratic fit) of y against ay."""
+    lin = np.polyfit(ay, y, 1)
+    slope0 = np.polyfit(ay, y, 2)[1] if ay.size >= 4 else lin[0]
+    return float(lin[0]), float(slope0)
+
+
+def tyre_lateral_limit(vehicle: Vehicle, friction: float = 1.0) -> float:
+    """Lateral acceleration [m/s^2] the tyres can give at the static loads: the smaller axle peak friction
+    mu_y(Fz_static) times g (load transfer lowers it further; the circle check uses this upper bound)."""
+    tyre = MagicFormulaTyre.from_vehicle_tyre(vehicle.tyre)
+    loads = (0.5 * vehicle.mass.front_axle_load * GRAVITY, 0.5 * vehicle.mass.rear_axle_load * GRAVITY)
+    return min(tyre.friction(fz, friction)[1] for fz in loads) * GRAVITY
+
+
+def _run_circle(ctx: _Context) -> RunRecord:
+    m = ctx.m
+    c = m["circle"]
+    v = ctx.vehicle
+    radius = c["radius_m"]
+    sign = 1.0 if c["direction"] == "left" else -1.0
+    accels = list(c["lateral_accelerations_mps2"])
+    limit = tyre_lateral_limit(v)
+    for a in accels:
+        if a >= limit:
+            raise UnattainableSpeedError(
+                f"{m.source}: [circle.lateral_accelerations_mps2] {a} m/s^2 on a {radius} m circle means "
+                f"{math.sqrt(a * radius):.2f} m/s, but the tyres cannot hold more than {limit:.2f} m/s^2 "
+                "(peak friction at the static loads)")
+    if ctx.shorten < 1.0:
+        fit = [a for a in accels if a <= c["fit_max_mps2"]]
+        keep = max(4, int(round(len(fit) * ctx.shorten)))
+        idx = np.unique(np.round(np.linspace(0, len(fit) - 1, keep)).astype(int))
+        accels = [fit[i] for i in idx]
+    settle = max(2.0, c["settle_s"] * ctx.shorten)
+    measure = max(1.0, c["measure_s"] * ctx.shorten)
+    path = RefPath.circle(radius, centre=(0.0, sign * radius), start_angle=-sign * math.pi / 2, direction=int(sign))
+    session = ctx.start(path.as_array())
+    session.new_segment(m.name, 0.0)
+    speeds = [math.sqrt(a * radius) for a in accels]
+    l = v.geometry.wheelbase
+    steer0 = ctx.steer(sign * l / radius)
+    sim = ctx.sim(start=(0.0, 0.0, 0.0), speed=speeds[0], yaw_rate=sign * speeds[0] / radius, steer=steer0)
+    driver = ctx.driver(path)
+    speed_ctl = ctx.speed_controller()
+    ratio = v.steering.ratio
+    points = []
+    try:
+        target = speeds[0]
+        for k, v_k in enumerate(speeds):
+            t_start = sim.t
+            ramp = abs(v_k - target) / SPEED_RAMP
+            v_from = target
+            t_end = t_start + ramp + settle + measure
+            acc = []
+            while sim.t < t_end - 1e-9:
+                meas = sim.measure()
+                tau = sim.t - t_start
+                target = v_k if tau >= ramp else v_from + (v_k - v_from) * tau / ramp
+                a_ff = SPEED_RAMP * math.copysign(1.0, v_k - v_from) if tau < ramp else 0.0
+                delta = driver.steer(meas.position[0], meas.position[1], _course(meas), meas.speed)
+                drive, brake = speed_ctl(target, meas.speed, ctx.sample_dt, a_ff)
+                session.sample(meas, delta * ratio, target, driver.lateral_error)
+                if abs(driver.lateral_error) > c["max_lateral_error_m"] or abs(meas.roll) > ROLLOVER_ANGLE:
+                    raise UnattainableSpeedError(
+                        f"the van cannot hold the {radius} m circle at {v_k:.2f} m/s ({a_step(v_k, radius):.2f} "
+                        f"m/s^2): lateral error {driver.lateral_error:.2f} m at t = {meas.t:.2f} s (tyres saturated)")
+                if sim.t >= t_end - measure - 1e-9:
+                    acc.append((meas.ay, meas.roll, delta, meas.yaw_rate, meas.speed, driver.lateral_error,
+                                0.5 * (meas.steer[0] + meas.steer[1])))
+                left, right = ctx.steer(delta)
+                sim.set_controls(left, right, drive, brake)
+                sim.advance(ctx.n)
+            a = np.array(acc)
+            point = {"kind": "steady_state_point", "target_ay": accels[k], "ay": float(np.mean(a[:, 0])),
+                     "roll": float(np.mean(a[:, 1])), "road_wheel_angle": float(np.mean(a[:, 2])),
+                     "yaw_rate": float(np.mean(a[:, 3])), "speed": float(np.mean(a[:, 4])),
+                     "lateral_error": float(np.mean(a[:, 5])), "mean_wheel_angle": float(np.mean(a[:, 6])),
+                     "ay_std": float(np.std(a[:, 0]))}
+            points.append(point)
+            session.event(sim.t, **point)
+    finally:
+        sim.close()
+    ay = sign * np.array([p["ay"] for p in points])
+    roll = sign * np.array([p["roll"] for p in points])
+    # ISO 8855: understeer gradient = d(delta_H / i_s)/d(ay) - d(l / R)/d(ay), R = v / yaw rate (the path
+    # actually driven); delta_H / i_s is the bicycle road-wheel angle the driver commands
+    delta = sign * np.array([p["road_wheel_angle"] for p in points])
+    curvature = np.array([abs(p["yaw_rate"]) / p["speed"] for p in points])
+    u = delta - l * curvature
+    w = np.array(accels) <= c["fit_max_mps2"]
+    rg, rg0 = _fit_gradient(ay[w], roll[w])
+    ug, ug0 = _fit_gradient(ay[w], u[w])
+    t, sig = ctx.collected("roll", "roll_rate", "ay", "Fz")
+    summary = basic_metrics(t, sig)
+    summary.update({
+        "radius": radius, "steps": len(points),
+        "roll_gradient": rg, "roll_gradient_at_zero": rg0,
+        "understeer_gradient": ug, "understeer_gradient_at_zero": ug0,
+        "fit_max_ay": c["fit_max_mps2"], "max_steady_ay": float(np.max(np.abs(ay))),
+        "max_lateral_error": float(max(abs(p["lateral_error"]) for p in points)),
+        "cones_hit": 0, "passed": True,
+    })
+    return _finish(ctx, summary)
+
+
+def a_step(speed: float, radius: float) -> float:
+    return speed * speed / radius
+
+
+# ------------------------------------------------------------------------------------------------------
+# NHTSA fishhook with its slowly-increasing-steer characterisation
+
+
+def _straight_path(length: float) -> RefPath:
+    return RefPath.from_function(lambda x: (np.zeros_like(x), np.zeros_like(x), np.zeros_like(x)), -20.0, length)
+
+
+def _run_sis(ctx: _Context, direction: str) -> tuple[float, dict]:
+    """One slowly-increasing-steer run; returns (handwheel angle at the target ay [rad], result fields)."""
+    s = ctx.m["sis"]
+    v = ctx.vehicle
+    speed = s["speed_mph"] * MPH
+    rate = math.radians(s["handwheel_rate_dps"])
+    max_hw = math.radians(s["max_handwheel_deg"])
+    sign = 1.0 if direction == "left" else -1.0
+    session = ctx.session
+    session.new_segment(f"SIS {direction}", session.last_time)
+    run_in = max(1.0, s["run_in_s"] * ctx.shorten)
+    sim = ctx.sim(start=(0.0, 0.0, 0.0), speed=speed)
+    driver = ctx.driver(_straight_path(speed * (run_in + 2.0)))
+    speed_ctl = ctx.speed_controller()
+    data = []
+    try:
+        while True:
+            m = sim.measure()
+            if m.t < run_in:
+                delta = driver.steer(m.position[0], m.position[1], _course(m), m.speed)
+                hw = delta * v.steering.ratio
+            else:
+                hw = sign * min(max_hw, rate * (m.t - run_in))
+                delta = hw / v.steering.ratio
+                data.append((abs(hw), sign * m.ay))
+                if sign * m.ay >= s["stop_ay_g"] * GRAVITY or abs(hw) >= max_hw:
+                    session.sample(m, hw, speed, 0.0)
+                    break
+            drive, brake = speed_ctl(speed, m.speed, ctx.sample_dt)
+            session.sample(m, hw, speed, 0.0)
+            left, right = ctx.steer(delta)
+            sim.set_controls(left, right, drive, brake)
+            sim.advance(ctx.n)
+    finally:
+        sim.close()
+    d = np.array(data)
+    g = GRAVITY
+    w = (d[:, 1] >= s["fit_ay_min_g"] * g) & (d[:, 1] <= s["fit_ay_max_g"] * g)
+    if w.sum() < 3:
+        raise SimulationError(f"SIS {direction}: the van did not reach {s['fit_ay_max_g']} g with "
+                              f"{s['max_handwheel_deg']} deg of handwheel; no handwheel angle at "
+                              f"{s['target_ay_g']} g can be fitted")
+    slope, icept = np.polyfit(d[w, 1], d[w, 0], 1)
+    hw_target = float(slope * s["target_ay_g"] * g + icept)
+    return hw_target, {f"sis_{direction}_handwheel_at_target": hw_target}
+
+
+def _run_fishhook_once(ctx: _Context, speed: float, first: float, amplitude: float, label: str) -> dict:
+    """One fishhook at entry ``speed`` [m/s]; ``first`` = +1 steers left first. Returns the run's results."""
+    f = ctx.m["fishhook"]
+    v = ctx.vehicle
+    rate = math.radians(f["handwheel_rate_dps"])
+    threshold = math.radians(f["roll_rate_threshold_dps"])
+    lift_limit = f["two_wheel_lift_in"] * 0.0254
+    hold = max(0.5, f["hold_s"] * ctx.shorten)
+    ret = max(0.5, f["return_s"] * ctx.shorten)
+    run_in = max(1.0, f["run_in_s"] * ctx.shorten)
+    session = ctx.session
+    session.new_segment(label, session.last_time)
+    sim = ctx.sim(start=(0.0, 0.0, 0.0), speed=speed)
+    driver = ctx.driver(_straight_path(speed * (run_in + 2.0)))
+    speed_ctl = ctx.speed_controller()
+    ramp = amplitude / rate
+    phase = "run_in"
+    t_phase = 0.0
+    hw = 0.0
+    roll_peak_seen = False
+    out = {"max_roll": 0.0, "max_roll_rate": 0.0, "max_two_wheel_lift": 0.0, "any_wheel_lift": False,
+           "tip_up": False, "rollover": False, "entry_speed": speed}
+    try:
+        while True:
+            m = sim.measure()
+            t = m.t
+            if phase == "run_in":
+                delta = driver.steer(m.position[0], m.position[1], _course(m), m.speed)
+                hw = delta * v.steering.ratio
+                drive, brake = speed_ctl(speed, m.speed, ctx.sample_dt)
+                if t >= run_in:
+                    phase, t_phase, hw0 = "steer", t, hw
+                    out["speed_at_steer"] = m.speed
+                    session.event(t, "steer_start", speed=m.speed)
+            if phase != "run_in":
+                drive = brake = 0.0  # throttle released at steer initiation, no brakes
+                tau = t - t_phase
+                if phase == "steer":
+                    hw = hw0 + (first * amplitude - hw0) * min(1.0, tau / ramp)
+                    if tau >= ramp:
+                        roll_peak_seen = roll_peak_seen or abs(m.roll_rate) > threshold
+                        if (roll_peak_seen and abs(m.roll_rate) <= threshold) or tau - ramp >= f["max_dwell_s"]:
+                            phase, t_phase = "counter", t
+                            session.event(t, "countersteer", roll_rate=m.roll_rate)
+                elif phase == "counter":
+                    hw = first * amplitude * (1.0 - min(2.0, tau * rate / amplitude))
+                    if tau >= 2.0 * ramp:
+                        phase, t_phase = "hold", t
+                elif phase == "hold":
+                    hw = -first * amplitude
+                    if tau >= hold:
+                        phase, t_phase = "return", t
+                elif phase == "return":
+                    hw = -first * amplitude * (1.0 - min(1.0, tau / ret))
+                    if tau >= ret:
+                        phase, t_phase = "end", t
+                elif phase == "end":
+                    hw = 0.0
+                    if tau >= f["end_s"]:
+                        session.sample(m, hw, float("nan"), 0.0)
+                        break
+            session.sample(m, hw, speed if phase == "run_in" else float("nan"), 0.0)
+            if phase != "run_in":
+                out["max_roll"] = max(out["max_roll"], abs(m.roll))
+                out["max_roll_rate"] = max(out["max_roll_rate"], abs(m.roll_rate))
+                cl = m.clearance
+                two = max(min(cl[0], cl[2]), min(cl[1], cl[3]))  # both left or both right wheels up
+                out["max_two_wheel_lift"] = max(out["max_two_wheel_lift"], two)
+                if any(m.wheel_lift):
+                    out["any_wheel_lift"] = True
+                if two >= lift_limit and not out["tip_up"]:
+                    out["tip_up"] = True
+                    session.event(t, "two_wheel_lift", lift=two)
+                if abs(m.roll) > ROLLOVER_ANGLE:
+                    out["rollover"] = True
+                    session.event(t, "rollover", roll=m.roll)
+                    break
+            delta = hw / v.steering.ratio
+            left, right = ctx.steer(delta)
+            sim.set_controls(left, right, drive, brake)
+            sim.advance(ctx.n)
+    finally:
+        sim.close()
+    return out
+
+
+def _run_fishhook(ctx: _Context) -> RunRecord:
+    m = ctx.m
+    s, f = m["sis"], m["fishhook"]
+    ctx.start()
+    directions = list(s["directions"])
+    if ctx.shorten < 1.0:
+        directions = directions[:1]  # the model is left/right symmetric: one direction characterises it
+    summary: dict = {}
+    angles = []
+    for d in directions:
+        hw, info = _run_sis(ctx, d)
+        angles.append(abs(hw))
+        summary.update(info)
+    delta_target = float(np.mean(angles))
+    amplitude = f["steering_scalar"] * delta_target
+    summary["handwheel_at_target_ay"] = delta_target
+    summary["fishhook_handwheel_amplitude"] = amplitude
+    speeds = list(f["entry_speeds_mph"])
+    if ctx.shorten < 1.0 and len(speeds) > 2:
+        keep = max(2, int(round(len(speeds) * ctx.shorten)))
+        speeds = [speeds[i] for i in np.unique(np.round(np.linspace(0, len(speeds) - 1, keep)).astype(int))]
+    runs = []
+    for seq in f["sequences"]:
+        first = 1.0 if seq == "left_right" else -1.0
+        for mph in speeds:
+            label = f"fishhook {seq} {mph:g} mph"
+            out = _run_fishhook_once(ctx, mph * MPH, first, amplitude, label)
+            out["label"] = label
+            runs.append(out)
+            ctx.session.event(ctx.session.last_time, "fishhook_result", **{k: (float(v) if isinstance(v, float)
+                                                                                 else v) for k, v in out.items()})
+            if out["tip_up"] or out["rollover"]:
+                break  # NHTSA: a termination condition ends the speed series of this sequence
+    t, sig = ctx.collected("roll", "roll_rate", "ay", "Fz")
+    summary.update(basic_metrics(t, sig))
+    tip = any(r["tip_up"] or r["rollover"] for r in runs)
+    ok_speeds = [r["entry_speed"] / MPH for r in runs if not (r["tip_up"] or r["rollover"])]
+    summary.update({
+        "runs": len(runs), "tip_up": tip, "two_wheel_lift_max": max(r["max_two_wheel_lift"] for r in runs),
+        "any_wheel_lift": any(r["any_wheel_lift"] for r in runs),
+        "max_speed_without_tip_up_mph": max(ok_speeds) if ok_speeds else 0.0,
+        "peak_roll_fishhook": max(r["max_roll"] for r in runs), "cones_hit": 0, "passed": not tip,
+    })
+    return _finish(ctx, summary)
+
+
+# ------------------------------------------------------------------------------------------------------
+
+RUNNERS = {"double_lane_change": _run_dlc, "combined": _run_combined, "steady_state_circle": _run_circle,
+           "fishhook": _run_fishhook}
+
+
+def run_manoeuvre(manoeuvre, suspension: SuspensionSet, vehicle: Vehicle | None = None, dt: float = 1e-3,
+                  recorder=None, shorten: float | None = None, seed: int | None = None) -> RunRecord:
+    """Run a manoeuvre on the full car and return its :class:`~fullcar_bullet.record.RunRecord`.
+
+    Parameters
+    ----------
+    manoeuvre : str, Path, dict or Manoeuvre
+        A shipped name (see :func:`list_manoeuvres`), a TOML file or plain data.
+    suspension : SuspensionSet
+        The spring/damper settings to verify ("initial", "linear optimum", ...).
+    vehicle : Vehicle, optional
+        The vehicle description (default: the shipped van).
+    dt : float
+        Physics step [s] (1e-3: 1 kHz).
+    recorder : Recorder, optional
+        Receives the header, the blocks as they are produced and the final record (record.Recorder).
+    shorten : float, optional
+        0 < shorten <= 1 shortens run-ins, holds and the number of speed steps (for tests); None = full.
+    seed : int, optional
+        Replaces the seed of a random road (combined scenario).
+    """
+    m = load_manoeuvre(manoeuvre)
+    if not isinstance(suspension, SuspensionSet):
+        raise ValueError(f"suspension must be a lumped.suspension_set.SuspensionSet, got {type(suspension).__name__}")
+    vehicle = vehicle or load_vehicle()
+    shorten = _check_shorten(shorten)
+    if seed is not None and (isinstance(seed, bool) or not isinstance(seed, int)):
+        raise ValueError(f"seed must be an int or None, got {seed!r}")
+    ctx = _Context(m, suspension, vehicle, float(dt), recorder, shorten, seed)
+    try:
+        return RUNNERS[m.type](ctx)
+    except BaseException as e:
+        if ctx.session is None:
+            ctx.start()
+        ctx.session.abort(e)
+        raise

@@ -1,0 +1,507 @@
+"""The full-vehicle simulation: the van's multibody model in pybullet with suspension and tyre forces
+computed every step in plain Python floats.
+
+One step (``VanSim.advance``), following the measured recipe of the engine notes (section 3):
+
+1. ``getJointStates`` of the suspension and spin joints and ``getLinkStates`` of the wheels (with
+   ``computeForwardKinematics=1``: without it the states are one step stale, pitfall 2), one call each;
+2. one ``rayTestBatch`` straight down from each wheel (several rays per wheel on a heightfield);
+3. suspension forces from the *same* characteristic objects the lumped models use (``SuspensionLeg`` of
+   the suspension set, the vehicle's ``AntiRollBar`` objects), sent as joint forces in one
+   ``setJointMotorControlArray(TORQUE_CONTROL)`` call together with the wheel drive/brake torques
+   (TORQUE_CONTROL lasts one step only, so it is re-sent every step);
+4. tyre forces (:mod:`fullcar_bullet.tyre`) applied with ``applyExternalForce`` at the contact point on the
+   wheel link, which also gives the wheel its -Fx r spin reaction;
+5. the steering motors' targets (interpolated between the control updates) and ``stepSimulation``.
+
+Suspension kinematics and the static preload: a leg's force includes the static load at the design ride
+height (``SuspensionLeg.force``), so the van starts in equilibrium at its static ride height; a scaled
+spring has its own static travel (``SuspensionLeg.static_travel``) and the van starts there.
+
+Contact: a ray hitting the ground at vertical distance d below the wheel centre gives the radial tyre
+deflection r0 - d. With ``rays_per_wheel`` = n > 1 the rays are spread along the wheel's heading over the
+static contact-patch length and the road heights they find are averaged (a moving-average "enveloping"
+of short obstacles, as a real contact patch does; on flat ground it equals the single ray). The tyre
+slip velocities are those of the contact point on the non-spinning wheel carrier (the wheel-centre velocity
+plus the carrier's rotation, e.g. body roll rate, times the lever to the contact point).
+"""
+
+from __future__ import annotations
+
+import math
+import tempfile
+from dataclasses import dataclass
+from pathlib import Path
+
+import pybullet as pb
+
+from lumped.errors import SimulationError
+from lumped.suspension_set import SuspensionSet
+from lumped.vehicle import Vehicle
+
+from . import world
+from .model import (
+    SPIN_JOINTS,
+    STEER_JOINTS,
+    SUSPENSION_JOINTS,
+    WHEEL_LINKS,
+    MassSplit,
+    VanGeometry,
+    static_wheel_loads,
+)
+from .tyre import MagicFormulaTyre
+from .urdf import build_urdf, check_urdf, links_for
+
+AIR_DENSITY = 1.225  # kg/m^3, ISO 2533 standard atmosphere at sea level
+# Steering motors (pybullet POSITION_CONTROL; the road-wheel angle targets change every step).
+STEER_MOTOR_FORCE = 5000.0  # N m
+STEER_POSITION_GAIN = 0.5
+STEER_VELOCITY_GAIN = 1.0
+# Wheel speed [rad/s] below which brake and rolling-resistance torques fade linearly to zero, so that they
+# do not chatter around omega = 0 (a regularised sign function; ~0.3 m/s).
+TORQUE_FADE_SPIN = 1.0
+# Ray length below the wheel centre beyond the unloaded radius [m].
+RAY_MARGIN = 0.15
+
+
+@dataclass(frozen=True)
+class Ground:
+    """What the van drives on: ``heightfield`` None for a flat plane at z = 0, else a
+    :class:`~fullcar_bullet.world.HeightfieldSpec`; ``friction`` is the Magic Formula's lambda_mu [-]."""
+
+    heightfield: world.HeightfieldSpec | None = None
+    friction: float = 1.0
+
+
+@dataclass
+class Measurement:
+    """The van's state at one instant (SI units, radians; world frame x, y, z; body rates about the body
+    axes; accelerations of the whole-vehicle CG in the horizontal heading frame, ISO 8855 intermediate axes)."""
+
+    t: float
+    position: tuple[float, float, float]       # sprung-mass CG [m]
+    orientation: tuple[float, float, float, float]  # quaternion x, y, z, w
+    roll: float
+    pitch: float
+    yaw: float
+    roll_rate: float
+    pitch_rate: float
+    yaw_rate: float
+    velocity: tuple[float, float, float]       # sprung-mass CG [m/s], world
+    speed: float                               # horizontal [m/s]
+    ax: float
+    ay: float
+    steer: tuple[float, float]                 # actual road-wheel angles FL, FR [rad]
+    Fz: tuple[float, ...]
+    Fx: tuple[float, ...]
+    Fy: tuple[float, ...]
+    travel: tuple[float, ...]                  # FL, FR wheel travel; RL, RR at the spring seats [m]
+    wheel_lift: tuple[float, ...]              # 1.0 without contact
+    clearance: tuple[float, ...]               # lowest tyre point above the road [m] (< 0: deflected)
+    wheel_poses: tuple[tuple[float, ...], ...]  # 4 x (x, y, z, qx, qy, qz, qw)
+
+
+def euler_from_quaternion(q) -> tuple[float, float, float]:
+    """(roll, pitch, yaw) [rad], ZYX convention (yaw about z, then pitch about y, then roll about x)."""
+    x, y, z, w = q
+    roll = math.atan2(2.0 * (w * x + y * z), 1.0 - 2.0 * (x * x + y * y))
+    s = 2.0 * (w * y - z * x)
+    pitch = math.asin(1.0 if s > 1.0 else -1.0 if s < -1.0 else s)
+    yaw = math.atan2(2.0 * (w * z + x * y), 1.0 - 2.0 * (y * y + z * z))
+    return roll, pitch, yaw
+
+
+def _rotate_inverse(q, v):
+    """v expressed in the frame of quaternion q (R^T v)."""
+    x, y, z, w = q
+    # rotation matrix rows
+    r00, r01, r02 = 1 - 2 * (y * y + z * z), 2 * (x * y - w * z), 2 * (x * z + w * y)
+    r10, r11, r12 = 2 * (x * y + w * z), 1 - 2 * (x * x + z * z), 2 * (y * z - w * x)
+    r20, r21, r22 = 2 * (x * z - w * y), 2 * (y * z + w * x), 1 - 2 * (x * x + y * y)
+    return (r00 * v[0] + r10 * v[1] + r20 * v[2], r01 * v[0] + r11 * v[1] + r21 * v[2],
+            r02 * v[0] + r12 * v[1] + r22 * v[2])
+
+
+class VanSim:
+    """The van in a pybullet world, ready to step.
+
+    Parameters
+    ----------
+    vehicle : Vehicle
+        The vehicle description (the model, its URDF and every force law come from it).
+    suspension : SuspensionSet
+        Spring/damper variants and scale factors of both axles.
+    dt : float
+        Physics step [s].
+    ground : Ground
+        Flat plane or heightfield, and the road friction scale.
+    start : (x, y, yaw)
+        Initial sprung-CG position [m] and heading [rad]; the van starts on flat ground.
+    speed : float
+        Initial forward speed [m/s] (wheels spinning to match).
+    yaw_rate : float
+        Initial yaw rate [rad/s] (for starts on a circle).
+    steer : (float, float)
+        Initial road-wheel angles FL, FR [rad].
+    urdf : path, optional
+        A URDF to use instead of generating one; it is checked against ``vehicle`` first.
+    rays_per_wheel : int
+        Rays per wheel (1 on a plane; 3-7 for enveloping on a heightfield).
+    """
+
+    def __init__(self, vehicle: Vehicle, suspension: SuspensionSet, dt: float, ground: Ground | None = None,
+                 start=(0.0, 0.0, 0.0), speed: float = 0.0, yaw_rate: float = 0.0, steer=(0.0, 0.0),
+                 urdf: str | Path | None = None, rays_per_wheel: int = 1):
+        if not (isinstance(dt, (int, float)) and math.isfinite(dt) and 0.0 < dt <= 0.01):
+            raise ValueError(f"dt must be a step in seconds in (0, 0.01], got {dt!r}")
+        if not (isinstance(rays_per_wheel, int) and 1 <= rays_per_wheel <= 15):
+            raise ValueError(f"rays_per_wheel must be an integer in 1..15, got {rays_per_wheel!r}")
+        ground = ground or Ground()
+        if not (math.isfinite(ground.friction) and ground.friction > 0.0):
+            raise ValueError(f"road friction scale must be positive, got {ground.friction!r}")
+        self.vehicle, self.suspension, self.dt, self.ground = vehicle, suspension, float(dt), ground
+        self.geometry = VanGeometry.from_vehicle(vehicle)
+        self.masses = MassSplit.from_vehicle(vehicle, self.geometry)
+        self.front_leg = suspension.front_leg(vehicle)
+        self.rear_leg = suspension.rear_leg(vehicle)
+        self.front_arb = vehicle.front.anti_roll_bar
+        self.rear_arb = vehicle.rear.anti_roll_bar
+        self.tyre = MagicFormulaTyre.from_vehicle_tyre(vehicle.tyre)
+        self.rays_per_wheel = rays_per_wheel
+        self.t = 0.0
+        self.steps = 0
+        self.cid = world.connect(self.dt)
+        try:
+            self._setup(urdf, start, speed, yaw_rate, steer)
+        except BaseException:
+            world.disconnect(self.cid)
+            raise
+
+    # ------------------------------------------------------------------------------------------------
+    def _setup(self, urdf, start, speed, yaw_rate, steer):
+        v, geo = self.vehicle, self.geometry
+        links = links_for(v, "van")
+        if self.ground.heightfield is None:
+            self.ground_id = world.add_plane(self.cid)
+        else:
+            self.ground_id = world.add_heightfield(self.cid, self.ground.heightfield)
+        loads = static_wheel_loads(v)
+        self.static_loads = loads
+        s0f = self.front_leg.static_travel(v.front_spring_design_load)
+        s0r = self.rear_leg.static_travel(v.rear_spring_design_load)
+        self.static_travel = (s0f, s0r)
+        # body pose at the static ride height of this suspension set (small angles)
+        l, a_s = v.geometry.wheelbase, geo.front.x
+        z_cg = geo.cg_height - (s0f * (l - a_s) + s0r * a_s) / l
+        pitch = (s0f - s0r) / l
+        x0, y0, yaw0 = (float(c) for c in start)
+        orn = pb.getQuaternionFromEuler([0.0, pitch, yaw0])
+        with tempfile.TemporaryDirectory(prefix="suspopt_urdf_") as tmp:
+            if urdf is None:
+                path = build_urdf(v, Path(tmp) / "transit_connect.urdf")
+            else:
+                path = Path(urdf)
+                check_urdf(path, v)
+            self.model = world.load_model(self.cid, str(path), links, (x0, y0, z_cg), orn,
+                                          spin_joints=SPIN_JOINTS)
+        m = self.model
+        self.body = m.body
+        self.susp_j = [m.index(n) for n in SUSPENSION_JOINTS]
+        self.steer_j = [m.index(n) for n in STEER_JOINTS]
+        self.spin_j = [m.index(n) for n in SPIN_JOINTS]
+        self.wheel_l = [m.index(n.replace("_wheel", "_spin")) for n in WHEEL_LINKS]  # link index == joint
+        self.torque_j = self.susp_j + self.spin_j
+        self.total_mass = sum(lk.mass for lk in links)
+        # initial joint positions and velocities
+        c = math.cos(geo.front.tilt)
+        pb.resetJointState(self.body, self.susp_j[0], s0f / c, 0.0, physicsClientId=self.cid)
+        pb.resetJointState(self.body, self.susp_j[1], s0f / c, 0.0, physicsClientId=self.cid)
+        pb.resetJointState(self.body, self.susp_j[2], s0r, 0.0, physicsClientId=self.cid)
+        for j, a in zip(self.steer_j, steer):
+            pb.resetJointState(self.body, j, float(a), 0.0, physicsClientId=self.cid)
+        cy, sy = math.cos(yaw0), math.sin(yaw0)
+        pb.resetBaseVelocity(self.body, [speed * cy, speed * sy, 0.0], [0.0, 0.0, yaw_rate], physicsClientId=self.cid)
+        # wheel spin matching each wheel centre's forward speed (with the yaw rate on a circle)
+        self.rolling_radius = [v.tyre.unloaded_radius - fz / v.tyre.vertical_stiffness / 3.0 for fz in loads]
+        for i, (cx, cyy, _) in enumerate(geo.wheel_centres()):
+            # velocity of the wheel centre in the body frame: (speed - r*y, r*x)
+            vxw, vyw = speed - yaw_rate * cyy, yaw_rate * cx
+            ang = steer[i] if i < 2 else 0.0
+            v_fwd = vxw * math.cos(ang) + vyw * math.sin(ang)
+            pb.resetJointState(self.body, self.spin_j[i], 0.0, v_fwd / self.rolling_radius[i],
+                               physicsClientId=self.cid)
+        self.ux = [0.0] * 4
+        self.uy = [0.0] * 4
+        self.steer_from = [float(steer[0]), float(steer[1])]
+        self.steer_to = list(self.steer_from)
+        self.drive_force = 0.0
+        self.brake_force = 0.0
+        self.aero_force = (0.0, 0.0, 0.0)
+        self.aero_point = (x0, y0, z_cg)
+        # outputs of the last step
+        self.last_Fz = list(loads)
+        self.last_Fx = [0.0] * 4
+        self.last_Fy = [0.0] * 4
+        self.last_travel = [s0f, s0f, s0r, s0r]
+        self.last_clearance = [-fz / v.tyre.vertical_stiffness for fz in loads]
+        self.last_force = (0.0, 0.0)
+        self._set_steer_motors(self.steer_from, (0.0, 0.0))
+        self._prepare_rays()
+
+    def _prepare_rays(self):
+        v, n = self.vehicle, self.rays_per_wheel
+        r0 = v.tyre.unloaded_radius
+        # static contact half-lengths front and rear: sqrt(r0^2 - (r0 - deflection)^2)
+        halves = []
+        for fz in self.static_loads:
+            d = fz / v.tyre.vertical_stiffness
+            halves.append(math.sqrt(max(r0 * r0 - (r0 - d) ** 2, 0.0)))
+        if n == 1:
+            self.ray_offsets = [(0.0,) for _ in range(4)]
+        else:
+            self.ray_offsets = [tuple(h * (2.0 * k / (n - 1) - 1.0) for k in range(n)) for h in halves]
+        self.ray_length = r0 + RAY_MARGIN
+
+    def _set_steer_motors(self, targets, rates):
+        pb.setJointMotorControlArray(self.body, self.steer_j, pb.POSITION_CONTROL, targetPositions=list(targets),
+                                     targetVelocities=list(rates), forces=[STEER_MOTOR_FORCE] * 2,
+                                     positionGains=[STEER_POSITION_GAIN] * 2,
+                                     velocityGains=[STEER_VELOCITY_GAIN] * 2, physicsClientId=self.cid)
+
+    def close(self):
+        world.disconnect(self.cid)
+
+    def __enter__(self):
+        return self
+
+    def __exit__(self, *exc):
+        self.close()
+
+    # ------------------------------------------------------------------------------------------------
+    def set_controls(self, steer_left: float, steer_right: float, drive_force: float, brake_force: float,
+                     update_aero: bool = True):
+        """Targets for the next ``advance``: road-wheel angles [rad] FL, FR (reached linearly over the next
+        block), total drive force [N] at the driven wheels (split equally: open differential) and total
+        brake force [N] (split by the brake balance). The aerodynamic drag at the CG is updated from the
+        current velocity."""
+        mx = self.vehicle.steering.max_road_wheel_angle
+        self.steer_from = list(self.steer_to)
+        self.steer_to = [max(-mx, min(mx, float(steer_left))), max(-mx, min(mx, float(steer_right)))]
+        self.drive_force = max(0.0, float(drive_force))
+        self.brake_force = max(0.0, float(brake_force))
+        if update_aero:
+            pos, _ = pb.getBasePositionAndOrientation(self.body, physicsClientId=self.cid)
+            vel, _ = pb.getBaseVelocity(self.body, physicsClientId=self.cid)
+            vx, vy = vel[0], vel[1]
+            k = -0.5 * AIR_DENSITY * self.vehicle.aero.drag_area * math.hypot(vx, vy)
+            self.aero_force = (k * vx, k * vy, 0.0)
+            self.aero_point = pos
+
+    def advance(self, n: int, ground_velocity=None):
+        """Advance ``n`` physics steps with the current controls (the hot loop; see the module docstring).
+
+        ``ground_velocity`` (4 vertical velocities [m/s] of the surfaces under the wheels) is for rigs whose
+        "road" moves; on a road it is zero.
+        """
+        # --- bind everything the loop touches to locals (engine notes 3.3) ---------------------------
+        cid, body = self.cid, self.body
+        get_joints, get_links, rays = pb.getJointStates, pb.getLinkStates, pb.rayTestBatch
+        set_motors, apply_force, step = pb.setJointMotorControlArray, pb.applyExternalForce, pb.stepSimulation
+        TORQUE, POSITION, WORLD = pb.TORQUE_CONTROL, pb.POSITION_CONTROL, pb.WORLD_FRAME
+        sqrt, sin, cos = math.sqrt, math.sin, math.cos
+        state_j, torque_j, wheel_l, steer_j = self.susp_j + self.spin_j, self.torque_j, self.wheel_l, self.steer_j
+        v, geo = self.vehicle, self.geometry
+        dt = self.dt
+        ct = geo.front.travel_per_q
+        rg = geo.rear
+        ys, yd, e = rg.spring_half_track, rg.damper_half_track, rg.mount_dz
+        front_force = self.front_leg.force
+        rear_elastic, rear_damper = self.rear_leg.elastic_force, self.rear_leg.damper.force
+        kaf, kar = self.front_arb.rate, self.rear_arb.rate  # the bars are linear: force = rate * difference
+        r0, kt, ctyre = v.tyre.unloaded_radius, v.tyre.vertical_stiffness, v.tyre.vertical_damping
+        inv_3kt = 1.0 / (3.0 * kt)
+        tyre = self.tyre.transient_function(dt, self.ground.friction)
+        rr_coeff = v.tyre.magic_formula.qsy1 * r0
+        fade = 1.0 / TORQUE_FADE_SPIN
+        # drive and brake torques per wheel (the brake torque is applied against the spin below)
+        fb = v.driveline.brake_balance_front
+        brake = self.brake_force
+        brake_t = [0.5 * fb * brake, 0.5 * fb * brake, 0.5 * (1 - fb) * brake, 0.5 * (1 - fb) * brake]
+        drive = self.drive_force
+        driven = (0, 1) if v.driveline.driven_axle == "front" else (2, 3)
+        drive_t = [0.0] * 4
+        for i in driven:
+            drive_t[i] = 0.5 * drive * self.rolling_radius[i]
+        for i in range(4):
+            brake_t[i] *= self.rolling_radius[i]
+        gv = ground_velocity or (0.0, 0.0, 0.0, 0.0)
+        offsets = self.ray_offsets
+        n_rays = self.rays_per_wheel
+        L = self.ray_length
+        ux, uy = self.ux, self.uy
+        aero_f, aero_p = self.aero_force, self.aero_point
+        s_from, s_to = self.steer_from, self.steer_to
+        s_rate = [(b - a) / (n * dt) for a, b in zip(s_from, s_to)]
+        mf, pg, vg = [STEER_MOTOR_FORCE] * 2, [STEER_POSITION_GAIN] * 2, [STEER_VELOCITY_GAIN] * 2
+        Fz = [0.0] * 4
+        Fxs = [0.0] * 4
+        Fys = [0.0] * 4
+        clear = [0.0] * 4
+        tq = [0.0] * 4
+        sum_fx = sum_fy = 0.0
+        tfl = tfr = tl = tr = 0.0
+        for k in range(n):
+            frac = (k + 1) / n
+            set_motors(body, steer_j, POSITION, targetPositions=[s_from[0] + frac * (s_to[0] - s_from[0]),
+                                                                 s_from[1] + frac * (s_to[1] - s_from[1])],
+                       targetVelocities=s_rate, forces=mf, positionGains=pg, velocityGains=vg,
+                       physicsClientId=cid)
+            js = get_joints(body, state_j, physicsClientId=cid)
+            ls = get_links(body, wheel_l, computeLinkVelocity=1, computeForwardKinematics=1, physicsClientId=cid)
+            # ---- rays: straight down from the wheel centre (spread along the heading if n_rays > 1)
+            frm, to, axes = [], [], []
+            for i in range(4):
+                (px, py, pz), (qx, qy, qz, qw) = ls[i][0], ls[i][1]
+                ax_, ay_, az_ = 2.0 * (qx * qy - qw * qz), 1.0 - 2.0 * (qx * qx + qz * qz), 2.0 * (qy * qz + qw * qx)
+                axes.append((ax_, ay_, az_))
+                if n_rays == 1:
+                    frm.append((px, py, pz))
+                    to.append((px, py, pz - L))
+                else:
+                    h = sqrt(ax_ * ax_ + ay_ * ay_)
+                    hx, hy = ay_ / h, -ax_ / h  # horizontal heading = axis x z_world
+                    for o in offsets[i]:
+                        frm.append((px + o * hx, py + o * hy, pz))
+                        to.append((px + o * hx, py + o * hy, pz - L))
+            hits = rays(frm, to, physicsClientId=cid)
+            # ---- suspension: front struts (wheel-referred legs, travel = q cos(tilt)), front bar
+            qfl, vfl = js[0][0], js[0][1]
+            qfr, vfr = js[1][0], js[1][1]
+            tfl, tfr = qfl * ct, qfr * ct
+            farb = kaf * (tfl - tfr)
+            ffl = front_force(tfl, vfl * ct) + farb
+            ffr = front_force(tfr, vfr * ct) - farb
+            # ---- rear axle: heave q_h and relative roll psi; seats at +-ys, dampers at +-yd, height e
+            qh, vh = js[2][0], js[2][1]
+            psi, vpsi = js[3][0], js[3][1]
+            sp, cp = sin(psi), cos(psi)
+            drop = e * (cp - 1.0)
+            tl, tr = qh + ys * sp + drop, qh - ys * sp + drop
+            jl, jr = ys * cp - e * sp, -ys * cp - e * sp       # d(travel)/d(psi) at the seats
+            dl, dr = yd * cp - e * sp, -yd * cp - e * sp       # ... at the damper mounts
+            rarb = kar * (tl - tr)
+            el, er = rear_elastic(tl) + rarb, rear_elastic(tr) - rarb
+            fdl, fdr = rear_damper(vh + dl * vpsi), rear_damper(vh + dr * vpsi)
+            q_heave = -(el + er + fdl + fdr)
+            q_roll = -(el * jl + er * jr + fdl * dl + fdr * dr)
+            # ---- tyres
+            sum_fx = sum_fy = 0.0
+            for i in range(4):
+                lsi = ls[i]
+                px, py, pz = lsi[0]
+                ax_, ay_, az_ = axes[i]
+                omega = js[4 + i][1]
+                if n_rays == 1:
+                    hit = hits[i]
+                    if hit[0] < 0:
+                        n_hit = 0
+                    else:
+                        n_hit = 1
+                        hz = hit[3][2]
+                        nx, ny, nz = hit[4]
+                else:
+                    n_hit = 0
+                    hz = nx = ny = nz = 0.0
+                    for hit in hits[i * n_rays:(i + 1) * n_rays]:
+                        if hit[0] >= 0:
+                            n_hit += 1
+                            hz += hit[3][2]
+                            hn = hit[4]
+                            nx += hn[0]
+                            ny += hn[1]
+                            nz += hn[2]
+                    if n_hit:
+                        hz /= n_hit
+                        s = 1.0 / sqrt(nx * nx + ny * ny + nz * nz)
+                        nx, ny, nz = nx * s, ny * s, nz * s
+                if n_hit == 0:
+                    Fz[i] = Fxs[i] = Fys[i] = 0.0
+                    clear[i] = L - r0
+                    ux[i], uy[i] = tyre(0.0, 0.0, 0.0, 0.0, ux[i], uy[i])[2:]
+                    tq[i] = drive_t[i]
+                    continue
+                d = pz - hz
+                defl = r0 - d
+                clear[i] = -defl
+                # wheel frame on the ground: forward = axis x normal, lateral = normal x forward
+                fx_, fy_, fz_ = ay_ * nz - az_ * ny, az_ * nx - ax_ * nz, ax_ * ny - ay_ * nx
+                s = 1.0 / sqrt(fx_ * fx_ + fy_ * fy_ + fz_ * fz_)
+                fx_, fy_, fz_ = fx_ * s, fy_ * s, fz_ * s
+                lx_, ly_, lz_ = ny * fz_ - nz * fy_, nz * fx_ - nx * fz_, nx * fy_ - ny * fx_
+                # contact-point velocity of the non-spinning carrier: v + (w - (w.a) a) x (0, 0, -d)
+                vx_, vy_, vz_ = lsi[6]
+                wx, wy, wz = lsi[7]
+                wa = wx * ax_ + wy * ay_ + wz * az_
+                wx, wy = wx - wa * ax_, wy - wa * ay_
+                vcx, vcy = vx_ - wy * d, vy_ + wx * d
+                v_long = vcx * fx_ + vcy * fy_ + vz_ * fz_
+                v_lat = vcx * lx_ + vcy * ly_ + vz_ * lz_
+                v_n = vx_ * nx + vy_ * ny + (vz_ - gv[i]) * nz
+                if defl > 0.0:
+                    fz = kt * defl - ctyre * v_n
+                    if fz < 0.0:
+                        fz = 0.0
+                else:
+                    fz = 0.0
+                v_sx = omega * (r0 - fz * inv_3kt) - v_long
+                fx, fy, ux[i], uy[i] = tyre(fz, v_sx, v_long, v_lat, ux[i], uy[i])
+                Fz[i], Fxs[i], Fys[i] = fz, fx, fy
+                gx = fx * fx_ + fy * lx_ + fz * nx
+                gy = fx * fy_ + fy * ly_ + fz * ny
+                sum_fx += gx
+                sum_fy += gy
+                apply_force(body, wheel_l[i], (gx, gy, fx * fz_ + fy * lz_ + fz * nz), (px, py, hz), WORLD,
+                            physicsClientId=cid)
+                # spin torque: drive, brake and rolling resistance against the spin (faded near omega = 0)
+                sg = omega * fade
+                if sg > 1.0:
+                    sg = 1.0
+                elif sg < -1.0:
+                    sg = -1.0
+                tq[i] = drive_t[i] - (brake_t[i] + rr_coeff * fz) * sg
+            set_motors(body, torque_j, TORQUE, forces=[-ffl * ct, -ffr * ct, q_heave, q_roll,
+                                                       tq[0], tq[1], tq[2], tq[3]], physicsClientId=cid)
+            apply_force(body, -1, aero_f, aero_p, WORLD, physicsClientId=cid)
+            step(physicsClientId=cid)
+        self.steps += n
+        self.t = self.steps * dt
+        self.last_Fz, self.last_Fx, self.last_Fy = list(Fz), list(Fxs), list(Fys)
+        self.last_travel = [tfl, tfr, tl, tr]
+        self.last_clearance = list(clear)
+        self.last_force = (sum_fx + aero_f[0], sum_fy + aero_f[1])
+
+    # ------------------------------------------------------------------------------------------------
+    def measure(self) -> Measurement:
+        """The state after the last step (a few extra pybullet calls; call it at the sample rate)."""
+        cid, body = self.cid, self.body
+        pos, orn = pb.getBasePositionAndOrientation(body, physicsClientId=cid)
+        vel, omg = pb.getBaseVelocity(body, physicsClientId=cid)
+        if not all(math.isfinite(c) for c in pos + orn + vel):
+            raise SimulationError(f"the full car diverged at t = {self.t:.3f} s (non-finite body state)")
+        roll, pitch, yaw = euler_from_quaternion(orn)
+        p, q, r = _rotate_inverse(orn, omg)
+        steer = tuple(s[0] for s in pb.getJointStates(body, self.steer_j, physicsClientId=cid))
+        ls = pb.getLinkStates(body, self.wheel_l, computeForwardKinematics=1, physicsClientId=cid)
+        poses = tuple(tuple(s[4]) + tuple(s[5]) for s in ls)
+        fx, fy = self.last_force
+        cy, sy = math.cos(yaw), math.sin(yaw)
+        m = self.total_mass
+        lift = tuple(0.0 if f > 0.0 else 1.0 for f in self.last_Fz)
+        return Measurement(
+            t=self.t, position=tuple(pos), orientation=tuple(orn), roll=roll, pitch=pitch, yaw=yaw,
+            roll_rate=p, pitch_rate=q, yaw_rate=r, velocity=tuple(vel), speed=math.hypot(vel[0], vel[1]),
+            ax=(fx * cy + fy * sy) / m, ay=(-fx * sy + fy * cy) / m, steer=steer,
+            Fz=tuple(self.last_Fz), Fx=tuple(self.last_Fx), Fy=tuple(self.last_Fy),
+            travel=tuple(self.last_travel), wheel_lift=lift, clearance=tuple(self.last_clearance),
+            wheel_poses=poses)
+
