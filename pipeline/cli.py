@@ -16,6 +16,7 @@ COMMAND_MODULES = (
     "pipeline.cmd_simulate",
     "pipeline.cmd_optimise",
     "pipeline.cmd_replay",
+    "pipeline.cmd_run",
 )
 
 

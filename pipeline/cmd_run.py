@@ -1,0 +1,91 @@
+"""``suspopt run`` (optimise, then verify on the full car) and ``suspopt verify`` (one full-car run)."""
+
+from __future__ import annotations
+
+import math
+
+
+def register(sub) -> None:
+    p = sub.add_parser("run", help="optimise the cases, then verify the optima on the full car (the main job)",
+                       description="The paper's whole study: optimise the six cases on the lumped models, build "
+                                   "the initial / linear-optimum / nonlinear-optimum suspension sets and run them "
+                                   "through the double lane change, the fishhook and the combined scenario on the "
+                                   "PyBullet full car. Writes summary.json, MCAP recordings, rerun .rrd files, "
+                                   "figures and report.html.")
+    p.add_argument("config", nargs="?", default=None, help="run configuration TOML (default: the shipped job, "
+                                                           "pipeline/data/default_run.toml)")
+    p.add_argument("--out", default="out/run", help="output directory (default out/run)")
+    p.add_argument("--quiet", action="store_true", help="no progress display")
+    p.set_defaults(func=run_run)
+    p = sub.add_parser("verify", help="run one suspension set through one manoeuvre on the full car",
+                       description="One full-car verification run, recorded to MCAP.")
+    p.add_argument("--suspension", required=True, help="suspension set file (.toml or .json, see "
+                                                      "lumped/suspension_set.py), e.g. from summary.json's sets")
+    p.add_argument("--manoeuvre", required=True, help="manoeuvre name or TOML file")
+    p.add_argument("--out", default=None, help="output MCAP file (default out/<manoeuvre>__<set>.mcap)")
+    p.add_argument("--vehicle", default=None, help="vehicle description TOML (default: the shipped van)")
+    p.add_argument("--dt", type=float, default=1e-3, help="physics step [s] (default 0.001)")
+    p.add_argument("--shorten", type=float, default=None, help="0 < s <= 1 shortens the manoeuvre")
+    p.set_defaults(func=run_verify)
+
+
+def _table(doc) -> list[str]:
+    lines = ["", "optimisation cases:"]
+    for name, c in doc["cases"].items():
+        xs = ", ".join(f"{v} {c['optimum'][v]:.3f}" for v in c["variables"])
+        lines.append(f"  {name:22s} {xs:34s} objective {c['objective_start']:.4f} -> {c['objective_optimum']:.4f}"
+                     f"{'' if c['success'] else '  FAILED: ' + c['message']}")
+        if c.get("comparison"):
+            cc = c["comparison"]
+            lines.append(f"  {'':22s} comfort {cc['comfort_change_percent']:+.2f} %, handling "
+                         f"{cc['handling_change_percent']:+.2f} % against {c['previous']}'s optimum on the same road "
+                         "(paper: +9.95 %, -2.19 %)")
+    if doc["verification"]:
+        lines += ["", "verification (full car): peak roll [deg] / r.m.s. roll [deg] / peak roll rate [deg/s] / "
+                      "peak ay [m/s^2] / cones hit"]
+        for m, runs in doc["verification"].items():
+            lines.append(f"  {m}")
+            for name, r in runs.items():
+                lines.append(f"    {name:20s} {math.degrees(r['peak_roll']):6.2f} {math.degrees(r['rms_roll']):6.2f} "
+                             f"{math.degrees(r['peak_roll_rate']):7.2f} {r['peak_ay']:6.2f} "
+                             f"{r.get('cones_hit', '-')!s:>4}"
+                             f"{'' if r.get('completed', True) else '  (not completed)'}")
+    for f in doc.get("findings", []):
+        lines.append(f"  * {f}")
+    return lines
+
+
+def run_run(args) -> int:
+    from pipeline.config import load_config
+    from pipeline.run import run_pipeline
+
+    config = load_config(args.config)  # validated before any work starts
+    doc = run_pipeline(config, args.out, progress=not args.quiet)
+    print("\n".join(_table(doc)))
+    print(f"\noutputs in {args.out}/: summary.json, report.html, cases/, verification/")
+    return 0 if all(c["success"] for c in doc["cases"].values()) else 1
+
+
+def run_verify(args) -> int:
+    from pathlib import Path
+
+    from fullcar_bullet import run_manoeuvre
+    from lumped.suspension_set import SuspensionSet
+    from lumped.vehicle import load_vehicle
+    from pipeline.recording import McapRecorder
+
+    suspension = SuspensionSet.load(args.suspension)
+    vehicle = load_vehicle(args.vehicle)
+    name = Path(args.manoeuvre).stem
+    out = Path(args.out) if args.out else Path("out") / f"{name}__{suspension.name.replace(' ', '_')}.mcap"
+    out.parent.mkdir(parents=True, exist_ok=True)
+    with McapRecorder(out) as rec:
+        record = run_manoeuvre(args.manoeuvre, suspension, vehicle=vehicle, dt=args.dt, recorder=rec,
+                               shorten=args.shorten)
+    s = record.summary
+    print(f"{name} with '{suspension.name}': peak roll {math.degrees(s['peak_roll']):.2f} deg, r.m.s. roll "
+          f"{math.degrees(s['rms_roll']):.2f} deg, peak roll rate {math.degrees(s['peak_roll_rate']):.2f} deg/s, "
+          f"peak ay {s['peak_ay']:.2f} m/s^2, min tyre load {s['min_Fz']:.0f} N, cones hit {s.get('cones_hit')}, "
+          f"{'passed' if s.get('passed') else 'not passed'}")
+    print(f"recording: {out}")
+    return 0
