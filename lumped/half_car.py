@@ -33,6 +33,7 @@ from functools import cached_property
 import numpy as np
 
 from . import kernels
+from .batch import simulate_designs
 from .characteristics import AntiRollBar, SuspensionLeg
 from .errors import SimulationError
 from .inputs import TrackInput
@@ -362,37 +363,13 @@ def simulate_batch(designs: list[HalfCarParams], left: TrackInput,
                    right: TrackInput) -> list[TimeResponse | SimulationError]:
     """Simulate many designs on one road pair; nonlinear ones in parallel (numba prange)."""
     _check_inputs(left, right)
-    res: list = [None] * len(designs)
-    rk4 = []
-    for i, d in enumerate(designs):
-        if d.is_linear:
-            try:
-                r = _linear_response(d, left, right)
-            except SimulationError as e:
-                res[i] = e
-                continue
-            if r is not None:
-                res[i] = r
-                continue
-        check_dt(left.dt, d.max_stable_dt, "half car")
-        rk4.append(i)
-    if rk4:
-        packs = [designs[i].packed() for i in rk4]
-        width = max(lp.size for lp, _ in packs)
-        legs = np.zeros((len(rk4), width))
-        for j, (lp, _) in enumerate(packs):
-            legs[j, :lp.size] = lp
-        hps = np.array([hp for _, hp in packs])
-        outs = np.empty((len(rk4), 16, left.n_steps + 1))
-        status = np.empty(len(rk4), dtype=np.int64)
-        kernels.half_car_batch(legs, legs, hps, left.dt, left.z, left.zd, right.z, right.zd, np.zeros(8),
+
+    def rk4_batch(legs, params, outs, status):
+        kernels.half_car_batch(legs, legs, params, left.dt, left.z, left.zd, right.z, right.zd, np.zeros(8),
                                outs, status)
-        for j, i in enumerate(rk4):
-            if status[j] >= 0:
-                res[i] = SimulationError(f"half car simulation diverged at t = {status[j] * left.dt:.4f} s")
-            else:
-                res[i] = _response(designs[i], left, right, outs[j])
-    return res
+
+    return simulate_designs(designs, lambda d: _linear_response(d, left, right), rk4_batch,
+                            lambda d, out: _response(d, left, right, out), 16, left.n_steps + 1, left.dt, "half car")
 
 
 def simulate_reference(p: HalfCarParams, left: TrackInput, right: TrackInput, rtol: float = 1e-9,

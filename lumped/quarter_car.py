@@ -27,6 +27,7 @@ from functools import cached_property
 import numpy as np
 
 from . import kernels
+from .batch import simulate_designs
 from .characteristics import SuspensionLeg
 from .errors import SimulationError
 from .inputs import TrackInput
@@ -263,36 +264,11 @@ def simulate_rk4(p: QuarterCarParams, road: TrackInput) -> TimeResponse:
 def simulate_batch(designs: list[QuarterCarParams], road: TrackInput) -> list[TimeResponse | SimulationError]:
     """Simulate many designs on one road, nonlinear ones in parallel (numba prange over the designs).
     A diverged design gives a :class:`SimulationError` in its place rather than stopping the batch."""
-    res: list = [None] * len(designs)
-    rk4 = []
-    for i, d in enumerate(designs):
-        if d.is_linear:
-            try:
-                r = _linear_response(d, road)
-            except SimulationError as e:
-                res[i] = e
-                continue
-            if r is not None:
-                res[i] = r
-                continue
-        check_dt(road.dt, d.max_stable_dt, "quarter car")
-        rk4.append(i)
-    if rk4:
-        packs = [designs[i].packed() for i in rk4]
-        width = max(lp.size for lp, _ in packs)
-        legs = np.zeros((len(rk4), width))
-        for j, (lp, _) in enumerate(packs):
-            legs[j, :lp.size] = lp
-        qps = np.array([qp for _, qp in packs])
-        outs = np.empty((len(rk4), 8, road.n_steps + 1))
-        status = np.empty(len(rk4), dtype=np.int64)
-        kernels.quarter_car_batch(legs, qps, road.dt, road.z, road.zd, np.zeros(4), outs, status)
-        for j, i in enumerate(rk4):
-            if status[j] >= 0:
-                res[i] = SimulationError(f"quarter car simulation diverged at t = {status[j] * road.dt:.4f} s")
-            else:
-                res[i] = _response(designs[i], road, outs[j])
-    return res
+    def rk4_batch(legs, params, outs, status):
+        kernels.quarter_car_batch(legs, params, road.dt, road.z, road.zd, np.zeros(4), outs, status)
+
+    return simulate_designs(designs, lambda d: _linear_response(d, road), rk4_batch,
+                            lambda d, out: _response(d, road, out), 8, road.n_steps + 1, road.dt, "quarter car")
 
 
 def simulate_reference(p: QuarterCarParams, road: TrackInput, rtol: float = 1e-9, atol: float = 1e-12,

@@ -1,0 +1,48 @@
+"""Simulating many designs of one model on one road (optimiser finite differences, landscapes)."""
+
+from __future__ import annotations
+
+from collections.abc import Callable
+
+import numpy as np
+
+from .errors import SimulationError
+from .statespace import check_dt
+
+
+def simulate_designs(designs: list, linear_response: Callable, rk4_batch: Callable, respond: Callable,
+                     n_rows: int, n_samples: int, dt: float, model: str) -> list:
+    """Linear designs through ``linear_response(design)`` (None when the run left the linear regime);
+    the others together through the parallel RK4 kernel ``rk4_batch(legs, params, outs, status)``, whose
+    rows ``respond(design, out)`` turns into a response. A diverged design gives a
+    :class:`SimulationError` in its place rather than stopping the batch."""
+    res: list = [None] * len(designs)
+    rk4 = []
+    for i, d in enumerate(designs):
+        if d.is_linear:
+            try:
+                r = linear_response(d)
+            except SimulationError as e:
+                res[i] = e
+                continue
+            if r is not None:
+                res[i] = r
+                continue
+        check_dt(dt, d.max_stable_dt, model)
+        rk4.append(i)
+    if rk4:
+        packs = [designs[i].packed() for i in rk4]
+        width = max(lp.size for lp, _ in packs)
+        legs = np.zeros((len(rk4), width))
+        for j, (lp, _) in enumerate(packs):
+            legs[j, :lp.size] = lp
+        params = np.array([pp for _, pp in packs])
+        outs = np.empty((len(rk4), n_rows, n_samples))
+        status = np.empty(len(rk4), dtype=np.int64)
+        rk4_batch(legs, params, outs, status)
+        for j, i in enumerate(rk4):
+            if status[j] >= 0:
+                res[i] = SimulationError(f"{model} simulation diverged at t = {status[j] * dt:.4f} s")
+            else:
+                res[i] = respond(designs[i], outs[j])
+    return res
