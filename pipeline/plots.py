@@ -1,0 +1,437 @@
+"""Inspection figures of an optimisation case (paper Fig. 7-34). The only module that imports matplotlib.
+
+Uses matplotlib's object-oriented API (``matplotlib.figure.Figure``, no pyplot): no global figure state,
+no GUI backend, safe to call from a command-line run or a notebook. The data come from
+:mod:`lumped.inspection` in SI units; conversions for display (mm, kN, deg) happen here and every axis
+label says its unit.
+
+``case_figures(result, out_dir, landscape=None)`` writes, per case and per format (PNG and SVG):
+
+* ``<case>_convergence``     -- objective, design-variable and term histories (Fig. 7-9, 15-20, 21-23,
+                                25-27, 31-33);
+* ``<case>_landscape``       -- objective over the two scale factors with the optimiser path (Fig. 24,
+                                28); only when a landscape is given;
+* ``<case>_characteristics`` -- initial vs optimised spring and damper curves (Fig. 21, 29, 30);
+* ``<case>_time_histories``  -- initial vs optimised accelerations, tyre force, roll (Fig. 12-13, 34);
+* ``<case>_bode``            -- Bode diagrams, initial vs optimised, analytic dashed (Fig. 10-11).
+
+Each function ``*_figure(result, ...)`` returns a Figure so notebooks can show or restyle it.
+"""
+
+from __future__ import annotations
+
+import math
+from pathlib import Path
+
+import numpy as np
+from matplotlib.colors import BoundaryNorm
+from matplotlib.figure import Figure
+from matplotlib.ticker import FixedLocator, FuncFormatter, NullFormatter
+
+from lumped import inspection
+
+COLOURS = {"initial": "#1f77b4", "optimum": "#d62728", "base": "0.45"}
+NAMES = {"initial": "initial", "optimum": "optimised", "base": "base shape (scale 1)"}
+VARIABLE_COLOURS = ("#2ca02c", "#9467bd", "#8c564b", "#e377c2", "#17becf", "#bcbd22")
+VARIABLE_LABELS = {
+    "spring": "spring scale factor",
+    "damper": "damper scale factor",
+    "spring_compression": "spring scale factor (compression)",
+    "spring_extension": "spring scale factor (extension)",
+    "damper_compression": "damper scale factor (compression)",
+    "damper_extension": "damper scale factor (extension)",
+}
+DPI = 150
+# dense time histories are rasterised inside the SVG (axes and text stay vector): a 40 s run at 1 kHz
+# would otherwise be megabytes of path data per line
+_RASTER_POINTS = 5000
+_BANDS = 24.0  # band averaging of nonlinear Bode estimates, bands per octave
+
+# display units: SI name -> (factor, label)
+_DISPLAY = {"m/s^2": (1.0, "m/s²"), "N": (1e-3, "kN"), "rad": (180.0 / math.pi, "deg"), "m": (1e3, "mm"),
+            "-": (1.0, "-"), "m/s": (1.0, "m/s")}
+
+
+def _display(unit: str) -> tuple[float, str]:
+    return _DISPLAY.get(unit, (1.0, unit))
+
+
+def _title(result, kind: str, what: str) -> str:
+    case = result.case
+    ref = inspection.paper_figure(case.name, kind)
+    where = f"paper {ref}" if ref else "no counterpart in the paper"
+    return f"{case.name}: {what}  ({where})\n{case.title}"
+
+
+def _grid(ax):
+    ax.grid(True, which="major", color="0.85", linewidth=0.6)
+    ax.grid(True, which="minor", color="0.93", linewidth=0.4)
+    ax.set_axisbelow(True)
+
+
+def _scale_text(pair) -> str:
+    c, e = pair
+    return f"{c:.3f}" if c == e else f"{c:.3f} / {e:.3f} (compr. / ext.)"
+
+
+# ------------------------------------------------------------------------------------------------------
+# Convergence
+
+def convergence_figure(result, data: dict | None = None) -> Figure:
+    """Objective, design-variable and term histories over the iterations (3 panels; the third stacks one
+    axis per term so each keeps its unit)."""
+    d = data or inspection.convergence(result)
+    terms = d["terms"]
+    fig = Figure(figsize=(15.0, 5.2), layout="constrained")
+    gs = fig.add_gridspec(1, 3)
+    k = d["k"]
+    n_it = len(k) - 1
+
+    ax = fig.add_subplot(gs[0, 0])
+    ax.plot(k, d["value"], "o-", color="k", markersize=3.5, linewidth=1.2)
+    ax.plot(k[0], d["value"][0], "o", color=COLOURS["initial"], markersize=8, label=f"start  I = {d['value'][0]:.4f}")
+    ax.plot(k[-1], d["value"][-1], "*", color=COLOURS["optimum"], markersize=13,
+            label=f"optimum  I = {d['value'][-1]:.4f}")
+    ax.set_xlabel("iteration [-]")
+    norm = "sum of weighted terms / start values" if result.case.normalise else "sum of weighted terms"
+    ax.set_ylabel(f"objective I [-]  ({norm})")
+    status = "converged" if d["success"] else f"NOT converged: {d['message']}"
+    ax.set_title(f"(a) objective: {d['method']}, {n_it} iterations, {d['n_evaluations'][-1]} runs, {status}",
+                 fontsize=9)
+    ax.legend(fontsize=8)
+    _grid(ax)
+
+    ax = fig.add_subplot(gs[0, 1], sharex=ax)
+    x = d["x"]
+    for j, name in enumerate(d["variables"]):
+        col = VARIABLE_COLOURS[j % len(VARIABLE_COLOURS)]
+        ax.plot(k, x[:, j], "o-", color=col, markersize=3.5, linewidth=1.2,
+                label=f"{VARIABLE_LABELS.get(name, name)}: {x[0, j]:.3f} → {x[-1, j]:.3f}")
+        for bound, word in ((d["lower"][j], "lower"), (d["upper"][j], "upper")):
+            # a bound is drawn only when the variable comes near it; otherwise it would squash the scale
+            if np.min(np.abs(x[:, j] - bound)) < 0.05 * (d["upper"][j] - d["lower"][j]):
+                ax.axhline(bound, color=col, linestyle=":", linewidth=1.0)
+                ax.annotate(f"{word} bound {bound:g}", (k[-1], bound), fontsize=7, color=col, ha="right",
+                            va="bottom")
+    ax.set_xlabel("iteration [-]")
+    ax.set_ylabel("scale factor C (eq. 25) [-]")
+    bounds = ", ".join(f"[{lo:g}, {hi:g}]" for lo, hi in zip(d["lower"], d["upper"]))
+    ax.set_title(f"(b) design variables (bounds {bounds})", fontsize=9)
+    ax.legend(fontsize=8)
+    _grid(ax)
+
+    sub = gs[0, 2].subgridspec(len(terms), 1)
+    first = None
+    for i, (name, t) in enumerate(terms.items()):
+        ax = fig.add_subplot(sub[i, 0], sharex=first or ax)
+        first = first or ax
+        if "ratio" in t:
+            base = "a_w" if name == "comfort_loss" else "ΔF_tyre"
+            ax.plot(k, t["ratio"], "o-", color="k", markersize=3, linewidth=1.0)
+            limit = 1.0 + t["allowance"]
+            ax.axhline(limit, color=COLOURS["optimum"], linestyle="--", linewidth=1.0,
+                       label=f"allowance {limit:g}: term = max(0, ratio − {limit:g})")
+            ax.set_ylabel(f"{base} / {base},prev [-]", fontsize=8)
+            ax.legend(fontsize=7, loc="best")
+            label = f"{t['label']} (w = {t['weight']:g}): {base} relative to the previous optimum"
+        else:
+            f, unit = _display(t["unit"])
+            v = t["values"] * f
+            ax.plot(k, v, "o-", color="k", markersize=3, linewidth=1.0)
+            ax.set_ylabel(f"[{unit}]", fontsize=8)
+            change = t["values"][-1] / t["values"][0] - 1.0 if t["values"][0] != 0 else math.nan
+            label = (f"{t['label']} (w = {t['weight']:g}): {v[0]:.4g} → {v[-1]:.4g} {unit} "
+                     f"({100 * change:+.1f} %)")
+        ax.set_title(("(c) objective terms\n" if i == 0 else "") + label, fontsize=8)
+        ax.tick_params(labelsize=8)
+        if i < len(terms) - 1:
+            ax.tick_params(labelbottom=False)
+        else:
+            ax.set_xlabel("iteration [-]")
+        _grid(ax)
+    fig.suptitle(_title(result, "convergence", "optimisation history"), fontsize=11)
+    return fig
+
+
+# ------------------------------------------------------------------------------------------------------
+# Landscape
+
+def landscape_figure(result, land, data: dict | None = None) -> Figure:
+    """Filled contour of the objective over the two scale factors, with the optimiser's path (every
+    recorded iteration), the start, the optimum, the grid minimum and every evaluated design."""
+    d = data or inspection.convergence(result)
+    fig = Figure(figsize=(8.4, 7.0), layout="constrained")
+    ax = fig.add_subplot()
+    v = np.asarray(land.value, dtype=float)
+    finite = v[np.isfinite(v)]
+    if finite.size == 0:
+        raise ValueError("the landscape has no finite value (every grid run failed)")
+    # levels at quantiles of the grid values: the objective often spans an order of magnitude (soft
+    # damping, stop contact) while the optimum sits in a shallow basin; equal-count bands show both
+    levels = np.unique(np.quantile(finite, np.linspace(0.0, 1.0, 26)))
+    if levels.size < 2:
+        levels = np.array([finite[0] - 0.5, finite[0] + 0.5])
+    cs = ax.contourf(land.x, land.y, v, levels=levels, cmap="viridis",
+                     norm=BoundaryNorm(levels, ncolors=256))
+    ax.contour(land.x, land.y, v, levels=levels[1:-1:2], colors="w", linewidths=0.4, alpha=0.7)
+    cb = fig.colorbar(cs, ax=ax, shrink=0.9, spacing="uniform", format="%.4g")
+    cb.set_ticks(levels[::2])
+    cb.ax.tick_params(labelsize=8)
+    cb.set_label("objective I [-]  (bands hold equal numbers of grid points)")
+    ev = d["evaluations"]
+    ax.plot(ev[:, 0], ev[:, 1], "+", color="#ff7f0e", markersize=6, markeredgewidth=1.0,
+            label=f"evaluated designs ({len(ev)}, incl. gradient steps)")
+    x = d["x"]
+    ax.plot(x[:, 0], x[:, 1], "-o", color="w", markeredgecolor="k", markersize=4.5, linewidth=1.4,
+            label=f"optimiser path ({len(x) - 1} iterations)")
+    ax.plot(x[0, 0], x[0, 1], "o", color=COLOURS["initial"], markeredgecolor="w", markersize=11,
+            label=f"start ({x[0, 0]:.3f}, {x[0, 1]:.3f}), I = {d['value'][0]:.4f}")
+    ax.plot(x[-1, 0], x[-1, 1], "*", color=COLOURS["optimum"], markeredgecolor="w", markersize=18,
+            label=f"optimum ({x[-1, 0]:.3f}, {x[-1, 1]:.3f}), I = {d['value'][-1]:.4f}")
+    iy, ix = np.unravel_index(np.nanargmin(v), v.shape)
+    ax.plot(land.x[ix], land.y[iy], "X", color="k", markeredgecolor="w", markersize=10,
+            label=f"grid minimum ({land.x[ix]:.3f}, {land.y[iy]:.3f}), I = {v[iy, ix]:.4f}")
+    ax.set_xlabel(f"{VARIABLE_LABELS.get(land.variables[0], land.variables[0])} [-]")
+    ax.set_ylabel(f"{VARIABLE_LABELS.get(land.variables[1], land.variables[1])} [-]")
+    ax.set_xlim(land.x[0], land.x[-1])
+    ax.set_ylim(land.y[0], land.y[-1])
+    ax.set_aspect("equal" if math.isclose(np.ptp(land.x), np.ptp(land.y), rel_tol=0.5) else "auto")
+    ax.legend(fontsize=8, loc="upper right", framealpha=0.85)
+    notes = [f"{land.x.size} × {land.y.size} grid, {land.wall_time:.1f} s"]
+    if land.failed:
+        notes.append(f"{land.failed} runs failed (blank)")
+    if len(result.case.variables) > 2:
+        notes.append("slice through the optimum: other variables held at their optimum; path projected")
+    ax.set_title("objective landscape: " + "; ".join(notes), fontsize=9)
+    fig.suptitle(_title(result, "landscape", "objective landscape and optimiser path"), fontsize=11)
+    return fig
+
+
+# ------------------------------------------------------------------------------------------------------
+# Characteristic curves
+
+def characteristics_figure(result, data: dict | None = None) -> Figure:
+    """Spring force vs suspension travel and damper force vs velocity, initial vs optimised."""
+    d = data or inspection.characteristic_curves(result)
+    sp, dp = d["spring"], d["damper"]
+    fig = Figure(figsize=(13.0, 5.4), layout="constrained")
+    ax_s, ax_d = fig.subplots(1, 2)
+    show_base = d["scales"]["initial"] != {"spring": (1.0, 1.0), "damper": (1.0, 1.0)}
+    keys = (("base",) if show_base else ()) + ("initial", "optimum")
+    s_mm = sp["travel"] * 1e3
+    bump, rebound = sp["bump_clearance"] * 1e3, sp["rebound_clearance"] * 1e3
+    ax_s.axvspan(bump, s_mm[-1], color="0.92", zorder=0)
+    ax_s.axvspan(s_mm[0], -rebound, color="0.92", zorder=0)
+    for x_text, text in ((0.5 * (bump + s_mm[-1]), "bump\nstop\ncontact"),
+                         (0.5 * (s_mm[0] - rebound), "rebound\nstop\ncontact")):
+        ax_s.text(x_text, 0.5, text, transform=ax_s.get_xaxis_transform(), fontsize=7, color="0.35",
+                  ha="center", va="center")
+    outside = (s_mm > bump) | (s_mm < -rebound)
+    for key in keys:
+        style = dict(color=COLOURS[key], linewidth=1.0 if key == "base" else 1.8,
+                     linestyle=":" if key == "base" else "-")
+        scale = "" if key == "base" else f", C = {_scale_text(d['scales'][key]['spring'])}"
+        ax_s.plot(s_mm, sp["force"][key] * 1e-3, label=f"{NAMES[key]}{scale}", **style)
+        if key != "base":
+            el = np.where(outside, sp["elastic"][key], np.nan) * 1e-3
+            ax_s.plot(s_mm, el, color=COLOURS[key], linewidth=1.0, linestyle="--")
+            s0, f0 = sp["static"][key]
+            ax_s.plot(s0 * 1e3, f0 * 1e-3, "o", color=COLOURS[key], markersize=7, markeredgecolor="k",
+                      label=f"{NAMES[key]} static position: {round(s0 * 1e3, 1) + 0.0:+.1f} mm")
+    ax_s.plot([], [], color="0.3", linestyle="--", linewidth=1.0, label="spring + stop (dashed)")
+    ax_s.axhline(sp["static_load"] * 1e-3, color="0.3", linestyle=":", linewidth=0.9)
+    ax_s.annotate(f"static load {sp['static_load'] * 1e-3:.2f} kN", (s_mm[0], sp["static_load"] * 1e-3),
+                  fontsize=7, va="bottom", color="0.3")
+    ax_s.set_xlim(s_mm[0], s_mm[-1])
+    ax_s.set_xlabel("suspension travel from design ride height [mm] (bump +)")
+    ax_s.set_ylabel(f"spring force per {sp['per']} [kN] (compression +)")
+    ax_s.set_title(f"spring ({d['variants']['spring']})", fontsize=10)
+    ax_s.legend(fontsize=8, loc="upper left")
+    _grid(ax_s)
+
+    v = dp["velocity"]
+    if dp["fitted_range"] is not None:
+        vmin, vmax = dp["fitted_range"]
+        if v[-1] > vmax:
+            ax_d.axvspan(vmax, v[-1], color="0.92", zorder=0)
+        if v[0] < vmin:
+            ax_d.axvspan(v[0], vmin, color="0.92", zorder=0)
+        if v[-1] > vmax or v[0] < vmin:
+            ax_d.text(0.99, 0.02, "grey: beyond the curve data, linear extrapolation", fontsize=7,
+                      color="0.35", ha="right", transform=ax_d.transAxes)
+    for key in keys:
+        style = dict(color=COLOURS[key], linewidth=1.0 if key == "base" else 1.8,
+                     linestyle=":" if key == "base" else "-")
+        scale = "" if key == "base" else f", C = {_scale_text(d['scales'][key]['damper'])}"
+        ax_d.plot(v, dp["force"][key] * 1e-3, label=f"{NAMES[key]}{scale}", **style)
+    ax_d.axhline(0.0, color="0.5", linewidth=0.6)
+    ax_d.axvline(0.0, color="0.5", linewidth=0.6)
+    ax_d.set_xlim(v[0], v[-1])
+    ax_d.set_xlabel("damper velocity [m/s] (compression +, extension −)")
+    ax_d.set_ylabel(f"damper force per {sp['per']} [kN] (compression +)")
+    ax_d.set_title(f"damper ({d['variants']['damper']})", fontsize=10)
+    ax_d.legend(fontsize=8, loc="upper left")
+    _grid(ax_d)
+    fig.suptitle(_title(result, "characteristics", "initial and optimised characteristics"), fontsize=11)
+    return fig
+
+
+# ------------------------------------------------------------------------------------------------------
+# Time histories
+
+def _frequency_axis(ax, t: np.ndarray, f: np.ndarray):
+    """Top axis with the chirp's instantaneous frequency [Hz] at the times it is reached."""
+    top = ax.twiny()
+    top.set_xlim(ax.get_xlim())
+    nice = np.array([0.1, 0.2, 0.5, 1.0, 2.0, 5.0, 10.0, 20.0, 50.0])
+    rising = np.concatenate([[True], np.diff(f) > 0])
+    tt, ff = t[rising], f[rising]
+    nice = nice[(nice >= ff[0]) & (nice <= ff[-1])]
+    top.xaxis.set_major_locator(FixedLocator(np.interp(nice, ff, tt)))
+    top.set_xticklabels([f"{v:g}" for v in nice], fontsize=8)
+    top.xaxis.set_minor_formatter(NullFormatter())
+    top.set_xlabel("instantaneous road frequency [Hz]", fontsize=8)
+
+
+def time_histories_figure(result, data: dict | None = None) -> Figure:
+    """Initial vs optimised body and wheel acceleration, tyre force and (half car) roll on the case's
+    road; the transient that the objective ignores is shaded."""
+    d = data or inspection.time_histories(result)
+    sig = d["signals"]
+    fig = Figure(figsize=(13.0, 2.55 * len(sig) + 1.3), layout="constrained")
+    axes = fig.subplots(len(sig), 1, sharex=True, squeeze=False)[:, 0]
+    t = d["t"]
+    raster = t.size > _RASTER_POINTS
+    for ax, s in zip(axes, sig):
+        f, unit = _display(s["unit"])
+        # the larger response behind, so that both envelopes stay visible; the legend keeps its order
+        order = sorted(("initial", "optimum"), key=lambda key: -s["rms"][key])
+        lines = {}
+        for z, key in enumerate(order):
+            (lines[key],) = ax.plot(t, s[key] * f, color=COLOURS[key], linewidth=0.6, alpha=0.85, zorder=2 + z,
+                                    rasterized=raster,
+                                    label=f"{NAMES[key]}: r.m.s. {s['rms'][key] * f:.4g} {unit}")
+        ax.axvspan(t[0], t[0] + d["t_cut"], color="0.88", zorder=0)
+        lo, hi = ax.get_ylim()
+        ax.set_ylim(lo, hi + 0.3 * (hi - lo))  # headroom for the legend
+        ax.set_ylabel(f"{s['label']}\n[{unit}]", fontsize=9)
+        ax.legend(handles=[lines["initial"], lines["optimum"]], fontsize=8, loc="upper right", ncols=2,
+                  framealpha=0.85)
+        _grid(ax)
+    axes[0].text(t[0] + 0.5 * d["t_cut"], 0.97, "transient\n(not evaluated)", fontsize=7, ha="center", va="top",
+                 color="0.35", transform=axes[0].get_xaxis_transform())
+    axes[-1].set_xlabel("time [s]")
+    axes[-1].set_xlim(t[0], t[-1])
+    if d["road_frequency"] is not None:
+        _frequency_axis(axes[0], t, d["road_frequency"])
+    fig.suptitle(_title(result, "time_histories", f"responses on the case's road ({d['road']}); "
+                                                  "unweighted r.m.s. after the cut, about the mean"), fontsize=11)
+    return fig
+
+
+# ------------------------------------------------------------------------------------------------------
+# Bode diagrams
+
+def _db(h: np.ndarray) -> np.ndarray:
+    return 20.0 * np.log10(np.abs(h))
+
+
+def _phase_deg(h: np.ndarray) -> np.ndarray:
+    """Unwrapped phase [deg], starting in (-180, 180] at the lowest frequency."""
+    return np.degrees(np.unwrap(np.angle(h)))
+
+
+def _frequency_ticks(ax, f_min: float, f_max: float):
+    """Plain-number ticks (0.1, 0.2, 0.5, 1, 2, 5, ...) on a logarithmic frequency axis."""
+    ticks = [m * 10.0 ** e for e in range(-2, 4) for m in (1.0, 2.0, 5.0)]
+    ax.xaxis.set_major_locator(FixedLocator([t for t in ticks if f_min * 0.999 <= t <= f_max * 1.001]))
+    ax.xaxis.set_major_formatter(FuncFormatter(lambda v, _: f"{v:g}"))
+    ax.xaxis.set_minor_formatter(NullFormatter())
+    ax.set_xlim(f_min, f_max)
+
+
+def bode_figure(result, data: dict | None = None) -> Figure:
+    """Magnitude and phase of the initial and optimised designs: chirp estimate solid, analytic (linear
+    designs) dashed. One column per response (body, wheel/axle, half car: roll)."""
+    d = data or inspection.frequency_responses(result, bands_per_octave=_BANDS)
+    ch = d["channels"]
+    fig = Figure(figsize=(5.0 * len(ch) + 1.0, 7.6), layout="constrained")
+    axes = fig.subplots(2, len(ch), sharex=True, squeeze=False)
+    f = d["f"]
+    for j, c in enumerate(ch):
+        am, ap = axes[0, j], axes[1, j]
+        for key in ("initial", "optimum"):
+            h = d["estimate"][key][c["name"]]
+            col = COLOURS[key]
+            if d["analytic"][key] is not None:
+                am.semilogx(f, _db(h), color=col, linewidth=2.2, alpha=0.55, label=f"{NAMES[key]}, simulated (chirp)")
+                ap.semilogx(f, _phase_deg(h), color=col, linewidth=2.2, alpha=0.55)
+                ha = d["analytic"][key][c["name"]]
+                err = d["max_relative_error"][key][c["name"]]
+                am.semilogx(f, _db(ha), color=col, linewidth=1.0, linestyle="--",
+                            label=f"{NAMES[key]}, analytic (max. difference {100 * err:.2g} %)")
+                ap.semilogx(f, _phase_deg(ha), color=col, linewidth=1.0, linestyle="--")
+            else:
+                # nonlinear: raw bins faint (their ripple is odd-order distortion), band average on top
+                fb, hb = d["smoothed"]["f"][key], d["smoothed"][key][c["name"]]
+                am.semilogx(f, _db(h), color=col, linewidth=0.6, alpha=0.3)
+                ap.semilogx(f, _phase_deg(h), color=col, linewidth=0.6, alpha=0.3)
+                am.semilogx(fb, _db(hb), color=col, linewidth=1.8,
+                            label=f"{NAMES[key]}, simulated (chirp, nonlinear; faint: FFT bins)")
+                ap.semilogx(fb, _phase_deg(hb), color=col, linewidth=1.8)
+        am.set_title(c["label"], fontsize=10)
+        am.set_ylabel(f"magnitude [dB]  (20 log10 |H|, H in {c['unit']})", fontsize=9)
+        ap.set_ylabel("phase [deg]")
+        ap.set_xlabel("frequency [Hz]")
+        ap.yaxis.set_major_locator(FixedLocator(np.arange(-720, 721, 45)))
+        am.legend(fontsize=7, loc="lower left")
+        for ax in (am, ap):
+            _grid(ax)
+            _frequency_ticks(ax, f[0], f[-1])
+    r = d["road"]
+    notes = [f"chirp {1e3 * r['amplitude']:g} mm ({r['amplitude_law']} law), {r['sweep']} sweep "
+             f"{r['f_start']:.3g}-{r['f_end']:.3g} Hz over {r['duration']:.3g} s at {r['speed']:g} m/s, "
+             f"{r['runout']:g} s run-out; H = odd part of Y(f) / U(f) over the complete record"]
+    if not all(d["linear"].values()):
+        notes.append(f"nonlinear: best linear approximation at this amplitude, 1/{_BANDS:g}-octave band average")
+    for key, events in d["regime_events"].items():
+        if events:
+            notes.append(f"{NAMES[key]}: {', '.join(events)}")
+    fig.text(0.5, -0.01, "; ".join(notes), ha="center", va="top", fontsize=8, color="0.25", wrap=True)
+    fig.suptitle(_title(result, "bode", "Bode diagrams, initial vs optimised"), fontsize=11)
+    return fig
+
+
+# ------------------------------------------------------------------------------------------------------
+# All figures of a case
+
+def _save(fig: Figure, stem: Path, formats) -> list[Path]:
+    paths = []
+    for fmt in formats:
+        path = stem.with_suffix(f".{fmt}")
+        fig.savefig(path, dpi=DPI, bbox_inches="tight")
+        paths.append(path)
+    return paths
+
+
+def case_figures(result, out_dir, landscape=None, formats=("png", "svg")) -> list[Path]:
+    """Write every inspection figure of ``result`` into ``out_dir`` (created if missing) in each of
+    ``formats``; the landscape figure only when ``landscape`` (a :class:`lumped.cases.Landscape`) is
+    given. Returns the written paths."""
+    out = Path(out_dir)
+    out.mkdir(parents=True, exist_ok=True)
+    formats = tuple(formats)
+    if not formats:
+        raise ValueError("no figure format given")
+    name = result.case.name
+    conv = inspection.convergence(result)
+    builders = [("convergence", lambda: convergence_figure(result, conv))]
+    if landscape is not None:
+        builders.append(("landscape", lambda: landscape_figure(result, landscape, conv)))
+    builders += [("characteristics", lambda: characteristics_figure(result)),
+                 ("time_histories", lambda: time_histories_figure(result)),
+                 ("bode", lambda: bode_figure(result))]
+    paths: list[Path] = []
+    for kind, build in builders:
+        paths += _save(build(), out / f"{name}_{kind}", formats)
+    return paths
