@@ -193,6 +193,7 @@ def _course_run(ctx: _Context, course, path: RefPath, entry_speed: float, coast:
     speed_ctl = ctx.speed_controller()
     hit: set[int] = set()
     front_x = sim.geometry.front.x
+    reach = ctx.vehicle.geometry.overall_length  # the wheels are within this of the CG
     t_max = 10.0 + 2.0 * (x_end + (0.0 if stop is None else stop[0])) / max(entry_speed, 1.0)
     if stop is not None:
         t_max += entry_speed / stop[1] + stop[2]
@@ -223,10 +224,11 @@ def _course_run(ctx: _Context, course, path: RefPath, entry_speed: float, coast:
             else:
                 drive, brake = speed_ctl(target, m.speed, ctx.sample_dt, accel)
             session.sample(m, delta * ratio, target, driver.lateral_error)
-            for k in sorted(course.hits(wheel_corner_points(m.wheel_poses, 0.5 * ctx.vehicle.tyre.width,
-                                                             ctx.half_lengths)) - hit):
-                hit.add(k)
-                session.event(m.t, "cone_hit", cone=int(k))
+            if course.x_start - reach <= x <= course.x_end + reach:
+                corners = wheel_corner_points(m.wheel_poses, 0.5 * ctx.vehicle.tyre.width, ctx.half_lengths)
+                for k in sorted(course.hits(corners) - hit):
+                    hit.add(k)
+                    session.event(m.t, "cone_hit", cone=int(k))
             if abs(m.roll) > ROLLOVER_ANGLE:
                 reason = "rollover"
                 session.event(m.t, "rollover", roll=m.roll)

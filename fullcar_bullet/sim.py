@@ -32,6 +32,7 @@ import math
 import tempfile
 from dataclasses import dataclass
 from pathlib import Path
+from types import SimpleNamespace
 
 import pybullet as pb
 
@@ -40,6 +41,7 @@ from lumped.suspension_set import SuspensionSet
 from lumped.vehicle import Vehicle
 
 from . import world
+from .kernels import pack_tyre, wheel_force
 from .model import (
     SPIN_JOINTS,
     STEER_JOINTS,
@@ -53,10 +55,9 @@ from .tyre import MagicFormulaTyre
 from .urdf import build_urdf, check_urdf, links_for
 
 AIR_DENSITY = 1.225  # kg/m^3, ISO 2533 standard atmosphere at sea level
-# Steering motors (pybullet POSITION_CONTROL; the road-wheel angle targets change every step).
-STEER_MOTOR_FORCE = 5000.0  # N m
-STEER_POSITION_GAIN = 0.5
-STEER_VELOCITY_GAIN = 1.0
+# Steering motors: pybullet VELOCITY_CONTROL at the rate that reaches the target angle at the end of each
+# control block; the torque limit [N m] is far above what the tyres (no aligning torque) need.
+STEER_MOTOR_FORCE = 5000.0
 # Wheel speed [rad/s] below which brake and rolling-resistance torques fade linearly to zero, so that they
 # do not chatter around omega = 0 (a regularised sign function; ~0.3 m/s).
 TORQUE_FADE_SPIN = 1.0
@@ -232,8 +233,7 @@ class VanSim:
                                physicsClientId=self.cid)
         self.ux = [0.0] * 4
         self.uy = [0.0] * 4
-        self.steer_from = [float(steer[0]), float(steer[1])]
-        self.steer_to = list(self.steer_from)
+        self.steer_to = [float(steer[0]), float(steer[1])]
         self.drive_force = 0.0
         self.brake_force = 0.0
         self.aero_force = (0.0, 0.0, 0.0)
@@ -245,8 +245,8 @@ class VanSim:
         self.last_travel = [s0f, s0f, s0r, s0r]
         self.last_clearance = [-fz / v.tyre.vertical_stiffness for fz in loads]
         self.last_force = (0.0, 0.0)
-        self._set_steer_motors(self.steer_from, (0.0, 0.0))
         self._prepare_rays()
+        self._const = self._loop_constants()
 
     def _prepare_rays(self):
         v, n = self.vehicle, self.rays_per_wheel
@@ -256,17 +256,30 @@ class VanSim:
         for fz in self.static_loads:
             d = fz / v.tyre.vertical_stiffness
             halves.append(math.sqrt(max(r0 * r0 - (r0 - d) ** 2, 0.0)))
-        if n == 1:
-            self.ray_offsets = [(0.0,) for _ in range(4)]
-        else:
-            self.ray_offsets = [tuple(h * (2.0 * k / (n - 1) - 1.0) for k in range(n)) for h in halves]
+        # one spread for all wheels (the mean static contact half-length)
+        h = sum(halves) / 4.0
+        self.ray_offsets = (0.0,) if n == 1 else tuple(h * (2.0 * k / (n - 1) - 1.0) for k in range(n))
         self.ray_length = r0 + RAY_MARGIN
 
-    def _set_steer_motors(self, targets, rates):
-        pb.setJointMotorControlArray(self.body, self.steer_j, pb.POSITION_CONTROL, targetPositions=list(targets),
-                                     targetVelocities=list(rates), forces=[STEER_MOTOR_FORCE] * 2,
-                                     positionGains=[STEER_POSITION_GAIN] * 2,
-                                     velocityGains=[STEER_VELOCITY_GAIN] * 2, physicsClientId=self.cid)
+    def _loop_constants(self) -> SimpleNamespace:
+        """Everything the step loop reads, computed once (attribute look-ups cost ~25 % of the RTF)."""
+        v, geo = self.vehicle, self.geometry
+        rg = geo.rear
+        fb = v.driveline.brake_balance_front
+        rr = self.rolling_radius
+        driven = (0, 1) if v.driveline.driven_axle == "front" else (2, 3)
+        return SimpleNamespace(
+            state_j=self.susp_j + self.spin_j, torque_j=self.torque_j, wheel_l=self.wheel_l,
+            ct=geo.front.travel_per_q, ys=rg.spring_half_track, yd=rg.damper_half_track, e=rg.mount_dz,
+            front_force=self.front_leg.force, rear_elastic=self.rear_leg.elastic_force,
+            rear_damper=self.rear_leg.damper.force,
+            # the anti-roll bars are linear: AntiRollBar.force(d) = rate * d
+            kaf=self.front_arb.rate, kar=self.rear_arb.rate,
+            r0=v.tyre.unloaded_radius,
+            tyre_params=pack_tyre(v, self.dt, self.ground.friction, TORQUE_FADE_SPIN),
+            brake_share=[0.5 * fb * rr[0], 0.5 * fb * rr[1], 0.5 * (1.0 - fb) * rr[2], 0.5 * (1.0 - fb) * rr[3]],
+            drive_share=[0.5 * rr[i] if i in driven else 0.0 for i in range(4)],
+            offsets=self.ray_offsets, n_rays=self.rays_per_wheel, ray_length=self.ray_length)
 
     def close(self):
         world.disconnect(self.cid)
@@ -280,12 +293,11 @@ class VanSim:
     # ------------------------------------------------------------------------------------------------
     def set_controls(self, steer_left: float, steer_right: float, drive_force: float, brake_force: float,
                      update_aero: bool = True):
-        """Targets for the next ``advance``: road-wheel angles [rad] FL, FR (reached linearly over the next
-        block), total drive force [N] at the driven wheels (split equally: open differential) and total
+        """Targets for the next ``advance``: road-wheel angles [rad] FL, FR (reached linearly at the end of
+        the next block), total drive force [N] at the driven wheels (split equally: open differential) and total
         brake force [N] (split by the brake balance). The aerodynamic drag at the CG is updated from the
         current velocity."""
         mx = self.vehicle.steering.max_road_wheel_angle
-        self.steer_from = list(self.steer_to)
         self.steer_to = [max(-mx, min(mx, float(steer_left))), max(-mx, min(mx, float(steer_right)))]
         self.drive_force = max(0.0, float(drive_force))
         self.brake_force = max(0.0, float(brake_force))
@@ -300,49 +312,36 @@ class VanSim:
     def advance(self, n: int, ground_velocity=None):
         """Advance ``n`` physics steps with the current controls (the hot loop; see the module docstring).
 
+        The steering joints are driven by velocity motors at the constant rate that takes them from where
+        they are to their targets in exactly ``n`` steps (a linear ramp, one pybullet call per block).
         ``ground_velocity`` (4 vertical velocities [m/s] of the surfaces under the wheels) is for rigs whose
         "road" moves; on a road it is zero.
         """
-        # --- bind everything the loop touches to locals (engine notes 3.3) ---------------------------
         cid, body = self.cid, self.body
+        dt = self.dt
+        # steering: ramp from the present angles to the targets over this block
+        now = pb.getJointStates(body, self.steer_j, physicsClientId=cid)
+        rate = [(b - a[0]) / (n * dt) for a, b in zip(now, self.steer_to)]
+        pb.setJointMotorControlArray(body, self.steer_j, pb.VELOCITY_CONTROL, targetVelocities=rate,
+                                     forces=[STEER_MOTOR_FORCE] * 2, physicsClientId=cid)
+        # --- bind everything the loop touches to locals (engine notes 3.3) ---------------------------
         get_joints, get_links, rays = pb.getJointStates, pb.getLinkStates, pb.rayTestBatch
         set_motors, apply_force, step = pb.setJointMotorControlArray, pb.applyExternalForce, pb.stepSimulation
-        TORQUE, POSITION, WORLD = pb.TORQUE_CONTROL, pb.POSITION_CONTROL, pb.WORLD_FRAME
+        TORQUE, WORLD = pb.TORQUE_CONTROL, pb.WORLD_FRAME
         sqrt, sin, cos = math.sqrt, math.sin, math.cos
-        state_j, torque_j, wheel_l, steer_j = self.susp_j + self.spin_j, self.torque_j, self.wheel_l, self.steer_j
-        v, geo = self.vehicle, self.geometry
-        dt = self.dt
-        ct = geo.front.travel_per_q
-        rg = geo.rear
-        ys, yd, e = rg.spring_half_track, rg.damper_half_track, rg.mount_dz
-        front_force = self.front_leg.force
-        rear_elastic, rear_damper = self.rear_leg.elastic_force, self.rear_leg.damper.force
-        kaf, kar = self.front_arb.rate, self.rear_arb.rate  # the bars are linear: force = rate * difference
-        r0, kt, ctyre = v.tyre.unloaded_radius, v.tyre.vertical_stiffness, v.tyre.vertical_damping
-        inv_3kt = 1.0 / (3.0 * kt)
-        tyre = self.tyre.transient_function(dt, self.ground.friction)
-        rr_coeff = v.tyre.magic_formula.qsy1 * r0
-        fade = 1.0 / TORQUE_FADE_SPIN
-        # drive and brake torques per wheel (the brake torque is applied against the spin below)
-        fb = v.driveline.brake_balance_front
-        brake = self.brake_force
-        brake_t = [0.5 * fb * brake, 0.5 * fb * brake, 0.5 * (1 - fb) * brake, 0.5 * (1 - fb) * brake]
-        drive = self.drive_force
-        driven = (0, 1) if v.driveline.driven_axle == "front" else (2, 3)
-        drive_t = [0.0] * 4
-        for i in driven:
-            drive_t[i] = 0.5 * drive * self.rolling_radius[i]
-        for i in range(4):
-            brake_t[i] *= self.rolling_radius[i]
+        c = self._const
+        state_j, torque_j, wheel_l = c.state_j, c.torque_j, c.wheel_l
+        ct, ys, yd, e = c.ct, c.ys, c.yd, c.e
+        front_force, rear_elastic, rear_damper = c.front_force, c.rear_elastic, c.rear_damper
+        kaf, kar = c.kaf, c.kar
+        r0, wheel, tp = c.r0, wheel_force, c.tyre_params
+        offsets, n_rays, L = c.offsets, c.n_rays, c.ray_length
+        # drive (equal torques on the driven wheels) and brake torques (against the spin, below)
+        brake_t = [f * self.brake_force for f in c.brake_share]
+        drive_t = [f * self.drive_force for f in c.drive_share]
         gv = ground_velocity or (0.0, 0.0, 0.0, 0.0)
-        offsets = self.ray_offsets
-        n_rays = self.rays_per_wheel
-        L = self.ray_length
         ux, uy = self.ux, self.uy
         aero_f, aero_p = self.aero_force, self.aero_point
-        s_from, s_to = self.steer_from, self.steer_to
-        s_rate = [(b - a) / (n * dt) for a, b in zip(s_from, s_to)]
-        mf, pg, vg = [STEER_MOTOR_FORCE] * 2, [STEER_POSITION_GAIN] * 2, [STEER_VELOCITY_GAIN] * 2
         Fz = [0.0] * 4
         Fxs = [0.0] * 4
         Fys = [0.0] * 4
@@ -350,40 +349,30 @@ class VanSim:
         tq = [0.0] * 4
         sum_fx = sum_fy = 0.0
         tfl = tfr = tl = tr = 0.0
-        for k in range(n):
-            frac = (k + 1) / n
-            set_motors(body, steer_j, POSITION, targetPositions=[s_from[0] + frac * (s_to[0] - s_from[0]),
-                                                                 s_from[1] + frac * (s_to[1] - s_from[1])],
-                       targetVelocities=s_rate, forces=mf, positionGains=pg, velocityGains=vg,
-                       physicsClientId=cid)
+        for _ in range(n):
             js = get_joints(body, state_j, physicsClientId=cid)
             ls = get_links(body, wheel_l, computeLinkVelocity=1, computeForwardKinematics=1, physicsClientId=cid)
             # ---- rays: straight down from the wheel centre (spread along the heading if n_rays > 1)
-            frm, to, axes = [], [], []
-            for i in range(4):
-                (px, py, pz), (qx, qy, qz, qw) = ls[i][0], ls[i][1]
-                ax_, ay_, az_ = 2.0 * (qx * qy - qw * qz), 1.0 - 2.0 * (qx * qx + qz * qz), 2.0 * (qy * qz + qw * qx)
-                axes.append((ax_, ay_, az_))
-                if n_rays == 1:
-                    frm.append((px, py, pz))
-                    to.append((px, py, pz - L))
-                else:
+            if n_rays == 1:
+                frm = [w[0] for w in ls]
+                to = [(x, y, z - L) for x, y, z in frm]
+            else:
+                frm, to = [], []
+                for (px, py, pz), (qx, qy, qz, qw), *_ in ls:
+                    ax_, ay_ = 2.0 * (qx * qy - qw * qz), 1.0 - 2.0 * (qx * qx + qz * qz)
                     h = sqrt(ax_ * ax_ + ay_ * ay_)
-                    hx, hy = ay_ / h, -ax_ / h  # horizontal heading = axis x z_world
-                    for o in offsets[i]:
+                    hx, hy = ay_ / h, -ax_ / h  # horizontal heading = spin axis x z_world
+                    for o in offsets:
                         frm.append((px + o * hx, py + o * hy, pz))
                         to.append((px + o * hx, py + o * hy, pz - L))
             hits = rays(frm, to, physicsClientId=cid)
             # ---- suspension: front struts (wheel-referred legs, travel = q cos(tilt)), front bar
-            qfl, vfl = js[0][0], js[0][1]
-            qfr, vfr = js[1][0], js[1][1]
+            (qfl, vfl, *_), (qfr, vfr, *_), (qh, vh, *_), (psi, vpsi, *_) = js[0], js[1], js[2], js[3]
             tfl, tfr = qfl * ct, qfr * ct
             farb = kaf * (tfl - tfr)
             ffl = front_force(tfl, vfl * ct) + farb
             ffr = front_force(tfr, vfr * ct) - farb
             # ---- rear axle: heave q_h and relative roll psi; seats at +-ys, dampers at +-yd, height e
-            qh, vh = js[2][0], js[2][1]
-            psi, vpsi = js[3][0], js[3][1]
             sp, cp = sin(psi), cos(psi)
             drop = e * (cp - 1.0)
             tl, tr = qh + ys * sp + drop, qh - ys * sp + drop
@@ -394,19 +383,14 @@ class VanSim:
             fdl, fdr = rear_damper(vh + dl * vpsi), rear_damper(vh + dr * vpsi)
             q_heave = -(el + er + fdl + fdr)
             q_roll = -(el * jl + er * jr + fdl * dl + fdr * dr)
-            # ---- tyres
+            # ---- tyres (fullcar_bullet.kernels.wheel_force: frame, load, slip, relaxation, MF, spin torque)
             sum_fx = sum_fy = 0.0
             for i in range(4):
-                lsi = ls[i]
-                px, py, pz = lsi[0]
-                ax_, ay_, az_ = axes[i]
-                omega = js[4 + i][1]
+                (px, py, pz), (qx, qy, qz, qw), _, _, _, _, (vx, vy, vz), (wx, wy, wz) = ls[i]
                 if n_rays == 1:
                     hit = hits[i]
-                    if hit[0] < 0:
-                        n_hit = 0
-                    else:
-                        n_hit = 1
+                    contact = hit[0] >= 0
+                    if contact:
                         hz = hit[3][2]
                         nx, ny, nz = hit[4]
                 else:
@@ -420,64 +404,32 @@ class VanSim:
                             nx += hn[0]
                             ny += hn[1]
                             nz += hn[2]
-                    if n_hit:
+                    contact = n_hit > 0
+                    if contact:
                         hz /= n_hit
                         s = 1.0 / sqrt(nx * nx + ny * ny + nz * nz)
                         nx, ny, nz = nx * s, ny * s, nz * s
-                if n_hit == 0:
-                    Fz[i] = Fxs[i] = Fys[i] = 0.0
+                if not contact:
+                    hz, nx, ny, nz = pz - L, 0.0, 0.0, 1.0
+                gx, gy, gz, fz, Fxs[i], Fys[i], ux[i], uy[i], tq[i], clear[i] = wheel(
+                    tp, 1.0 if contact else 0.0, px, py, pz, qx, qy, qz, qw, vx, vy, vz, wx, wy, wz, js[4 + i][1],
+                    hz, nx, ny, nz, gv[i], ux[i], uy[i], drive_t[i], brake_t[i])
+                Fz[i] = fz
+                if fz > 0.0:
+                    sum_fx += gx
+                    sum_fy += gy
+                    apply_force(body, wheel_l[i], (gx, gy, gz), (px, py, hz), WORLD, physicsClientId=cid)
+                elif not contact:
                     clear[i] = L - r0
-                    ux[i], uy[i] = tyre(0.0, 0.0, 0.0, 0.0, ux[i], uy[i])[2:]
-                    tq[i] = drive_t[i]
-                    continue
-                d = pz - hz
-                defl = r0 - d
-                clear[i] = -defl
-                # wheel frame on the ground: forward = axis x normal, lateral = normal x forward
-                fx_, fy_, fz_ = ay_ * nz - az_ * ny, az_ * nx - ax_ * nz, ax_ * ny - ay_ * nx
-                s = 1.0 / sqrt(fx_ * fx_ + fy_ * fy_ + fz_ * fz_)
-                fx_, fy_, fz_ = fx_ * s, fy_ * s, fz_ * s
-                lx_, ly_, lz_ = ny * fz_ - nz * fy_, nz * fx_ - nx * fz_, nx * fy_ - ny * fx_
-                # contact-point velocity of the non-spinning carrier: v + (w - (w.a) a) x (0, 0, -d)
-                vx_, vy_, vz_ = lsi[6]
-                wx, wy, wz = lsi[7]
-                wa = wx * ax_ + wy * ay_ + wz * az_
-                wx, wy = wx - wa * ax_, wy - wa * ay_
-                vcx, vcy = vx_ - wy * d, vy_ + wx * d
-                v_long = vcx * fx_ + vcy * fy_ + vz_ * fz_
-                v_lat = vcx * lx_ + vcy * ly_ + vz_ * lz_
-                v_n = vx_ * nx + vy_ * ny + (vz_ - gv[i]) * nz
-                if defl > 0.0:
-                    fz = kt * defl - ctyre * v_n
-                    if fz < 0.0:
-                        fz = 0.0
-                else:
-                    fz = 0.0
-                v_sx = omega * (r0 - fz * inv_3kt) - v_long
-                fx, fy, ux[i], uy[i] = tyre(fz, v_sx, v_long, v_lat, ux[i], uy[i])
-                Fz[i], Fxs[i], Fys[i] = fz, fx, fy
-                gx = fx * fx_ + fy * lx_ + fz * nx
-                gy = fx * fy_ + fy * ly_ + fz * ny
-                sum_fx += gx
-                sum_fy += gy
-                apply_force(body, wheel_l[i], (gx, gy, fx * fz_ + fy * lz_ + fz * nz), (px, py, hz), WORLD,
-                            physicsClientId=cid)
-                # spin torque: drive, brake and rolling resistance against the spin (faded near omega = 0)
-                sg = omega * fade
-                if sg > 1.0:
-                    sg = 1.0
-                elif sg < -1.0:
-                    sg = -1.0
-                tq[i] = drive_t[i] - (brake_t[i] + rr_coeff * fz) * sg
             set_motors(body, torque_j, TORQUE, forces=[-ffl * ct, -ffr * ct, q_heave, q_roll,
                                                        tq[0], tq[1], tq[2], tq[3]], physicsClientId=cid)
             apply_force(body, -1, aero_f, aero_p, WORLD, physicsClientId=cid)
             step(physicsClientId=cid)
         self.steps += n
         self.t = self.steps * dt
-        self.last_Fz, self.last_Fx, self.last_Fy = list(Fz), list(Fxs), list(Fys)
+        self.last_Fz, self.last_Fx, self.last_Fy = Fz, Fxs, Fys
         self.last_travel = [tfl, tfr, tl, tr]
-        self.last_clearance = list(clear)
+        self.last_clearance = clear
         self.last_force = (sum_fx + aero_f[0], sum_fy + aero_f[1])
 
     # ------------------------------------------------------------------------------------------------

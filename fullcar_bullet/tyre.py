@@ -19,7 +19,8 @@ coefficient names of a .tir file) at zero camber, without the small shift terms,
 * every E factor is limited to <= 1 as MF2002 requires;
 * lambda_mu is the road's friction scale (1 on a dry road).
 
-Slip and relaxation (MF2002 transient, first order): the longitudinal and lateral carcass deflections
+Slip and relaxation (MF2002 transient, first order; implemented per wheel and step in
+:func:`fullcar_bullet.kernels.wheel_force`): the longitudinal and lateral carcass deflections
 u_x, u_y obey du/dt = v_s - |V_x| u / sigma with the load-dependent relaxation lengths
 sigma_k = Fz (PTX1 + PTX2 dfz) exp(-PTX3 dfz) R0 / FNOMIN and sigma_a = PTY1 sin(2 atan(Fz / (PTY2
 FNOMIN))) R0, and k = u_x / sigma_k, tan(alpha) = u_y / sigma_a. The update is implicit in |V_x| (stable
@@ -140,42 +141,3 @@ class MagicFormulaTyre:
             return gxa * fx0, -gyk * fy0
 
         return forces
-
-    def transient_function(self, dt: float, friction_scale: float = 1.0):
-        """g(fz, v_sx, v_x, v_y, u_x, u_y) -> (Fx, Fy, u_x', u_y'): one step dt [s] of the relaxation model
-        (implicit in |v_x|) and the forces at the new carcass deflections, including the low-speed damping.
-
-        fz [N] load (0: airborne), v_sx = omega r_e - v_x [m/s] slip velocity, v_x, v_y [m/s] contact-point
-        velocity along the wheel heading and to its left, u_x, u_y [m] the carcass deflections.
-        """
-        mf = self.mf
-        forces = self.force_function(friction_scale)
-        fz0 = mf.fnomin
-        inv_fz0 = 1.0 / fz0
-        fz_floor = RELAXATION_LOAD_FLOOR * fz0
-        ptx1, ptx2, ptx3, pty1 = mf.ptx1, mf.ptx2, mf.ptx3, mf.pty1
-        r0_fz0 = self.radius / fz0
-        inv_pty2 = 1.0 / (mf.pty2 * fz0)
-        pty_r0 = pty1 * self.radius
-        v_low, c_low = mf.low_speed_threshold, mf.low_speed_damping
-        exp = math.exp
-
-        def step(fz, vsx, vx, vy, ux, uy):
-            f = fz if fz > fz_floor else fz_floor
-            dfz = (f - fz0) * inv_fz0
-            sig_k = f * (ptx1 + ptx2 * dfz) * exp(-ptx3 * dfz) * r0_fz0
-            u = f * inv_pty2
-            sig_a = pty_r0 * 2.0 * u / (1.0 + u * u)
-            avx = vx if vx >= 0.0 else -vx
-            ux = (ux + dt * vsx) / (1.0 + dt * avx / sig_k)
-            uy = (uy + dt * vy) / (1.0 + dt * avx / sig_a)
-            if fz <= 0.0:
-                return 0.0, 0.0, ux, uy
-            fx, fy = forces(fz, ux / sig_k, uy / sig_a)
-            if avx < v_low:
-                w = (1.0 - avx / v_low) * c_low
-                fx += w * vsx
-                fy -= w * vy
-            return fx, fy, ux, uy
-
-        return step
