@@ -222,10 +222,10 @@ def characteristics_figure(result, data: dict | None = None) -> Figure:
     bump, rebound = sp["bump_clearance"] * 1e3, sp["rebound_clearance"] * 1e3
     ax_s.axvspan(bump, s_mm[-1], color="0.92", zorder=0)
     ax_s.axvspan(s_mm[0], -rebound, color="0.92", zorder=0)
-    for x_text, text in ((0.5 * (bump + s_mm[-1]), "bump\nstop\ncontact"),
-                         (0.5 * (s_mm[0] - rebound), "rebound\nstop\ncontact")):
-        ax_s.text(x_text, 0.5, text, transform=ax_s.get_xaxis_transform(), fontsize=7, color="0.35",
-                  ha="center", va="center")
+    for x_text, text in ((0.5 * (bump + s_mm[-1]), "bump stop contact"),
+                         (0.5 * (s_mm[0] - rebound), "rebound stop contact")):
+        ax_s.text(x_text, 0.97, text, transform=ax_s.get_xaxis_transform(), fontsize=7, color="0.35",
+                  ha="center", va="top", rotation=90)
     outside = (s_mm > bump) | (s_mm < -rebound)
     for key in keys:
         style = dict(color=COLOURS[key], linewidth=1.0 if key == "base" else 1.8,
@@ -240,13 +240,13 @@ def characteristics_figure(result, data: dict | None = None) -> Figure:
                       label=f"{NAMES[key]} static position: {round(s0 * 1e3, 1) + 0.0:+.1f} mm")
     ax_s.plot([], [], color="0.3", linestyle="--", linewidth=1.0, label="spring + stop (dashed)")
     ax_s.axhline(sp["static_load"] * 1e-3, color="0.3", linestyle=":", linewidth=0.9)
-    ax_s.annotate(f"static load {sp['static_load'] * 1e-3:.2f} kN", (s_mm[0], sp["static_load"] * 1e-3),
+    ax_s.annotate(f" static load {sp['static_load'] * 1e-3:.2f} kN", (-rebound, sp["static_load"] * 1e-3),
                   fontsize=7, va="bottom", color="0.3")
     ax_s.set_xlim(s_mm[0], s_mm[-1])
     ax_s.set_xlabel("suspension travel from design ride height [mm] (bump +)")
     ax_s.set_ylabel(f"spring force per {sp['per']} [kN] (compression +)")
     ax_s.set_title(f"spring ({d['variants']['spring']})", fontsize=10)
-    ax_s.legend(fontsize=8, loc="upper left")
+    ax_s.legend(fontsize=8, loc="lower right")
     _grid(ax_s)
 
     v = dp["velocity"]
