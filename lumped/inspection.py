@@ -427,9 +427,13 @@ def time_histories(result) -> dict:
     Returns a dict with ``t`` [s], ``t_cut`` [s] (the transient cut: the objective ignores t < t_cut),
     ``road`` (the road's name), ``road_frequency`` (instantaneous frequency [Hz] at each t for a chirp
     road, else None) and ``signals``: a list of {"name", "label", "unit", "initial", "optimum",
-    "rms": {"initial", "optimum"} (r.m.s. of the deviation from the mean after the cut, signal unit)}:
-    body acceleration a_s [m/s^2], wheel/axle acceleration a_u [m/s^2], tyre force [N] (the wheel with
-    the larger force range for the half car) and, for the half car, body roll angle phi_s [rad].
+    "rms": {"initial", "optimum"} (r.m.s. of the deviation from the mean after the cut, signal unit),
+    "limits" (None, or the (rebound, bump) stop positions in the signal's unit)}:
+    body acceleration a_s [m/s^2], wheel/axle acceleration a_u [m/s^2], tyre force [N], suspension travel
+    from the design ride height [m] with the stop positions (the optimum of several cases sits where the
+    bump stop starts to engage), and for the half car the body roll angle phi_s [rad]. For the half car
+    the tyre force is that of the wheel with the larger force range in the initial run and the travel
+    that of the side that comes closer to a stop in the optimised run.
     """
     problem = _require_problem(result)
     r0, r1 = result.start_response, result.optimum_response
@@ -438,13 +442,22 @@ def time_histories(result) -> dict:
     half = result.case.model == "half"
     t_cut = result.case.transient_cut
     keep = r0.t >= r0.t[0] + t_cut - 1e-9
+    leg = problem.base.leg
+    bump, rebound = leg.bump_stop.clearance, leg.rebound_stop.clearance
+
+    def margin(name):  # smallest distance to a stop after the cut [m]
+        s = r1[name][keep]
+        return min(bump - s.max(), s.min() + rebound)
+
     specs = [("a_s", "body acceleration"), ("a_u", "axle bounce acceleration" if half else "wheel acceleration")]
     if half:
         wheel = max(("F_tyre_L", "F_tyre_R"), key=lambda k: np.ptp(r0[k][keep]))
-        side = "left" if wheel.endswith("L") else "right"
-        specs += [(wheel, f"{side} tyre force"), ("phi_s", "body roll angle")]
+        travel = min(("travel_L", "travel_R"), key=margin)
+        specs += [(wheel, f"{'left' if wheel.endswith('L') else 'right'} tyre force"),
+                  (travel, f"{'left' if travel.endswith('L') else 'right'} suspension travel"),
+                  ("phi_s", "body roll angle")]
     else:
-        specs.append(("F_tyre", "tyre force"))
+        specs += [("F_tyre", "tyre force"), ("travel", "suspension travel")]
 
     def rms(s):
         s = s[keep]
@@ -454,6 +467,7 @@ def time_histories(result) -> dict:
     for name, label in specs:
         a, b = np.asarray(r0[name]), np.asarray(r1[name])
         signals.append({"name": name, "label": label, "unit": r0.units[name], "initial": a, "optimum": b,
-                        "rms": {"initial": rms(a), "optimum": rms(b)}})
+                        "rms": {"initial": rms(a), "optimum": rms(b)},
+                        "limits": (-rebound, bump) if name.startswith("travel") else None})
     return {"t": np.asarray(r0.t), "t_cut": t_cut, "road": getattr(problem.road, "name", result.case.road["type"]),
             "road_frequency": _chirp_frequency(problem, np.asarray(r0.t)), "signals": signals}

@@ -26,7 +26,7 @@ from pathlib import Path
 import numpy as np
 from matplotlib.colors import BoundaryNorm
 from matplotlib.figure import Figure
-from matplotlib.ticker import FixedLocator, FuncFormatter, NullFormatter
+from matplotlib.ticker import FixedLocator, FuncFormatter, MaxNLocator, NullFormatter
 
 from lumped import inspection
 
@@ -103,16 +103,20 @@ def convergence_figure(result, data: dict | None = None) -> Figure:
 
     ax = fig.add_subplot(gs[0, 1], sharex=ax)
     x = d["x"]
+    drawn = set()
     for j, name in enumerate(d["variables"]):
         col = VARIABLE_COLOURS[j % len(VARIABLE_COLOURS)]
         ax.plot(k, x[:, j], "o-", color=col, markersize=3.5, linewidth=1.2,
                 label=f"{VARIABLE_LABELS.get(name, name)}: {x[0, j]:.3f} → {x[-1, j]:.3f}")
         for bound, word in ((d["lower"][j], "lower"), (d["upper"][j], "upper")):
-            # a bound is drawn only when the variable comes near it; otherwise it would squash the scale
-            if np.min(np.abs(x[:, j] - bound)) < 0.05 * (d["upper"][j] - d["lower"][j]):
-                ax.axhline(bound, color=col, linestyle=":", linewidth=1.0)
-                ax.annotate(f"{word} bound {bound:g}", (k[-1], bound), fontsize=7, color=col, ha="right",
-                            va="bottom")
+            # a bound is drawn only when a variable comes near it (otherwise it would squash the scale),
+            # and once per value
+            near = np.min(np.abs(x[:, j] - bound)) < 0.05 * (d["upper"][j] - d["lower"][j])
+            if near and (word, bound) not in drawn:
+                drawn.add((word, bound))
+                ax.axhline(bound, color="0.4", linestyle=":", linewidth=1.0)
+                ax.annotate(f"{word} bound {bound:g}", (k[-1], bound), fontsize=7, color="0.3", ha="right",
+                            va="bottom" if word == "lower" else "top")
     ax.set_xlabel("iteration [-]")
     ax.set_ylabel("scale factor C (eq. 25) [-]")
     bounds = ", ".join(f"[{lo:g}, {hi:g}]" for lo, hi in zip(d["lower"], d["upper"]))
@@ -149,6 +153,8 @@ def convergence_figure(result, data: dict | None = None) -> Figure:
         else:
             ax.set_xlabel("iteration [-]")
         _grid(ax)
+    for ax in fig.axes:
+        ax.xaxis.set_major_locator(MaxNLocator(integer=True))
     fig.suptitle(_title(result, "convergence", "optimisation history"), fontsize=11)
     return fig
 
@@ -312,6 +318,15 @@ def time_histories_figure(result, data: dict | None = None) -> Figure:
                                     rasterized=raster,
                                     label=f"{NAMES[key]}: r.m.s. {s['rms'][key] * f:.4g} {unit}")
         ax.axvspan(t[0], t[0] + d["t_cut"], color="0.88", zorder=0)
+        if s.get("limits") is not None:
+            lo_stop, hi_stop = (v * f for v in s["limits"])
+            ax.axhline(hi_stop, color="k", linestyle="--", linewidth=0.9)
+            ax.annotate("bump stop", (t[-1], hi_stop), fontsize=7, ha="right", va="bottom")
+            # the rebound stop only when the travel comes within a third of the way to it
+            vals = np.concatenate([s["initial"], s["optimum"]]) * f
+            if vals.min() < lo_stop / 3.0:
+                ax.axhline(lo_stop, color="k", linestyle="--", linewidth=0.9)
+                ax.annotate("rebound stop", (t[-1], lo_stop), fontsize=7, ha="right", va="bottom")
         lo, hi = ax.get_ylim()
         ax.set_ylim(lo, hi + 0.3 * (hi - lo))  # headroom for the legend
         ax.set_ylabel(f"{s['label']}\n[{unit}]", fontsize=9)

@@ -199,8 +199,12 @@ def test_time_histories(hc_roll, qc_linear):
         half = res.case.model == "half"
         assert names[:2] == ["a_s", "a_u"] and ("phi_s" in names) == half
         assert names[2] in (("F_tyre_L", "F_tyre_R") if half else ("F_tyre",))
+        assert names[3] in (("travel_L", "travel_R") if half else ("travel",))
         np.testing.assert_array_equal(d["t"], res.start_response.t)
         keep = d["t"] >= d["t_cut"]
+        leg = res.problem.base.leg
+        assert d["signals"][3]["limits"] == (-leg.rebound_stop.clearance, leg.bump_stop.clearance)
+        assert all(s["limits"] is None for i, s in enumerate(d["signals"]) if i != 3)
         for s in d["signals"]:
             np.testing.assert_array_equal(s["initial"], res.start_response[s["name"]])
             np.testing.assert_array_equal(s["optimum"], res.optimum_response[s["name"]])
