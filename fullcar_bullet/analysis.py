@@ -17,7 +17,8 @@ with (ISO 4138 constant-radius results), and that the driver uses as its knowled
   with the suspension roll stiffnesses K_sf = k_f t_f^2 / 2 + K_bar,f (wheel-referred front rate k_f at
   the wheel track t_f), K_sr = k_r T_s^2 / 2 + K_bar,r (rate at the spring seats, spring track T_s), the
   tyre roll stiffnesses K_ti = k_t t_i^2 / 2, the sprung axle shares m_si and roll-centre heights h_ri, and
-  the unsprung masses m_ui at the wheel-centre heights h_ui. With rigid tyres (K_t -> infinity) and no
+  the unsprung masses m_ui at the wheel-centre heights h_ui; K_sr includes the geometric term of the rear
+  spring preload acting below the roll axis (:func:`roll_stiffnesses`). With rigid tyres (K_t -> infinity) and no
   unsprung masses this is exactly standards.md F's dphi/da_y = m_s h' / (K_sf + K_sr - m_s g h');
   :func:`rigid_axle_roll_gradient` gives that simpler value too. The roll centres are the vehicle
   description's, which the full car's joint geometry reproduces (fullcar_bullet.model).
@@ -49,16 +50,24 @@ def bicycle_understeer_gradient(vehicle: Vehicle) -> float:
     return m.front_axle_load / c_f - m.rear_axle_load / c_r
 
 
-def roll_stiffnesses(vehicle: Vehicle, suspension: SuspensionSet) -> tuple[float, float]:
+def roll_stiffnesses(vehicle: Vehicle, suspension: SuspensionSet, geometric: bool = True) -> tuple[float, float]:
     """Suspension roll stiffnesses (K_sf, K_sr) [N m/rad] at the static ride height of ``suspension``
-    (springs' local slope, stops included if engaged, plus the anti-roll bars)."""
+    (springs' local slope, stops included if engaged, plus the anti-roll bars).
+
+    ``geometric`` adds the rear term the full car's joint geometry has and a planar half car has not: the
+    rear spring seats sit e = wheel-centre height - roll-centre height below the axle's roll axis (e < 0),
+    and the spring forces act along the body's vertical, so their static preload F0 per seat adds
+    -2 F0 e to the rear roll stiffness (first order of rear_axle_forces in fullcar_bullet.sim). For the van
+    of the vehicle file that is 613 N m/rad, 2.2 % of the rear roll stiffness."""
     g = vehicle.geometry
     front, rear = suspension.front_leg(vehicle), suspension.rear_leg(vehicle)
     k_f = front.elastic_slope(front.static_travel(vehicle.front_spring_design_load))
     k_r = rear.elastic_slope(rear.static_travel(vehicle.rear_spring_design_load))
     bar_f, bar_r = vehicle.front.anti_roll_bar, vehicle.rear.anti_roll_bar
-    return (0.5 * k_f * g.track_front ** 2 + bar_f.roll_stiffness * bar_f.scale,
-            0.5 * k_r * g.rear_spring_track ** 2 + bar_r.roll_stiffness * bar_r.scale)
+    k_sr = 0.5 * k_r * g.rear_spring_track ** 2 + bar_r.roll_stiffness * bar_r.scale
+    if geometric:
+        k_sr -= 2.0 * vehicle.rear_spring_design_load * VanGeometry.from_vehicle(vehicle).rear.mount_dz
+    return (0.5 * k_f * g.track_front ** 2 + bar_f.roll_stiffness * bar_f.scale, k_sr)
 
 
 def _roll_axis_height(vehicle: Vehicle) -> tuple[float, float]:
@@ -70,8 +79,9 @@ def _roll_axis_height(vehicle: Vehicle) -> tuple[float, float]:
 
 
 def rigid_axle_roll_gradient(vehicle: Vehicle, suspension: SuspensionSet) -> float:
-    """standards.md F: dphi/da_y = m_s h' / (K_sf + K_sr - m_s g h') [rad/(m/s^2)] (rigid tyres)."""
-    k_sf, k_sr = roll_stiffnesses(vehicle, suspension)
+    """standards.md F exactly: dphi/da_y = m_s h' / (K_sf + K_sr - m_s g h') [rad/(m/s^2)] with rigid tyres
+    and the spring and bar roll stiffnesses only."""
+    k_sf, k_sr = roll_stiffnesses(vehicle, suspension, geometric=False)
     m_s = vehicle.mass.sprung
     _, h1 = _roll_axis_height(vehicle)
     return m_s * h1 / (k_sf + k_sr - m_s * GRAVITY * h1)
@@ -80,20 +90,54 @@ def rigid_axle_roll_gradient(vehicle: Vehicle, suspension: SuspensionSet) -> flo
 def roll_gradient(vehicle: Vehicle, suspension: SuspensionSet) -> float:
     """Body roll gradient dphi/da_y [rad/(m/s^2)] with tyre compliance and unsprung masses (module
     docstring)."""
+    return float(_roll_solution(vehicle, suspension)[0])
+
+
+def quasi_static_understeer(vehicle: Vehicle, suspension: SuspensionSet, lateral_accelerations) -> np.ndarray:
+    """delta - l/R = alpha_f - alpha_r [rad] of a quasi-static nonlinear bicycle model at each a_y [m/s^2].
+
+    Each axle must give the lateral force m_axle a_y with both its tyres at the same slip angle; the tyre
+    loads are the static ones plus and minus the axle's lateral load transfer from :func:`roll_gradient`'s
+    roll model (Delta Fz_i = K_ti phi_i / t_i), and the forces come from the Magic Formula
+    (:meth:`MagicFormulaTyre.force_function`, pure lateral slip). With a_y -> 0 its slope is
+    :func:`bicycle_understeer_gradient`; at larger a_y it adds the understeer that load transfer causes
+    through the tyres' degressive load dependence. Left out: drive force, drag, camber, steering geometry.
+    """
+    from scipy.optimize import brentq
+
+    g, m, kt = vehicle.geometry, vehicle.mass, vehicle.tyre.vertical_stiffness
+    forces = MagicFormulaTyre.from_vehicle_tyre(vehicle.tyre).force_function()
+    phi = _roll_solution(vehicle, suspension)  # per unit a_y: (phi, phi_f, phi_r)
+    out = []
+    for ay in np.atleast_1d(lateral_accelerations):
+        alphas = []
+        for mass, fz, k_t, track, phi_i in ((m.front_axle_load, 0.5 * m.front_axle_load * GRAVITY,
+                                             0.5 * kt * g.track_front ** 2, g.track_front, phi[1]),
+                                            (m.rear_axle_load, 0.5 * m.rear_axle_load * GRAVITY,
+                                             0.5 * kt * g.track_rear ** 2, g.track_rear, phi[2])):
+            dfz = k_t * phi_i * ay / track
+
+            def residual(alpha, fz=fz, dfz=dfz, need=mass * ay):
+                ta = np.tan(alpha)
+                return -(forces(fz + dfz, 0.0, ta)[1] + forces(fz - dfz, 0.0, ta)[1]) - need
+
+            alphas.append(brentq(residual, 0.0, 0.5, xtol=1e-14) if ay > 0.0 else 0.0)
+        out.append(alphas[0] - alphas[1])
+    return np.array(out)
+
+
+def _roll_solution(vehicle: Vehicle, suspension: SuspensionSet) -> np.ndarray:
     g, m, kt = vehicle.geometry, vehicle.mass, vehicle.tyre.vertical_stiffness
     geo = VanGeometry.from_vehicle(vehicle)
     k_sf, k_sr = roll_stiffnesses(vehicle, suspension)
     k_tf, k_tr = 0.5 * kt * g.track_front ** 2, 0.5 * kt * g.track_rear ** 2
     _, h1 = _roll_axis_height(vehicle)
     grav = GRAVITY
-    # overturning mass moments of each axle slice [kg m]: sprung share at the roll centre, unsprung at the hubs
     q_f = m.sprung_front * g.roll_centre_height_front + 2.0 * m.unsprung_front_corner * geo.front.wheel_z
     q_r = m.sprung_rear * g.roll_centre_height_rear + m.unsprung_rear_axle * geo.rear.wheel_z
-    # unknowns (phi, phi_f, phi_r); right-hand side per unit a_y
     a = np.array([
         [k_sf + k_sr - m.sprung * grav * h1, -k_sf, -k_sr],
         [-k_sf, k_tf + k_sf - q_f * grav, 0.0],
         [-k_sr, 0.0, k_tr + k_sr - q_r * grav],
     ])
-    b = np.array([m.sprung * h1, q_f, q_r])
-    return float(np.linalg.solve(a, b)[0])
+    return np.linalg.solve(a, np.array([m.sprung * h1, q_f, q_r]))

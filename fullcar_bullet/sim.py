@@ -36,6 +36,7 @@ from types import SimpleNamespace
 
 import pybullet as pb
 
+from lumped.characteristics import AntiRollBar, SuspensionLeg
 from lumped.errors import SimulationError
 from lumped.suspension_set import SuspensionSet
 from lumped.vehicle import Vehicle
@@ -47,7 +48,9 @@ from .model import (
     STEER_JOINTS,
     SUSPENSION_JOINTS,
     WHEEL_LINKS,
+    FrontGeometry,
     MassSplit,
+    RearGeometry,
     VanGeometry,
     static_wheel_loads,
 )
@@ -100,6 +103,50 @@ class Measurement:
     wheel_lift: tuple[float, ...]              # 1.0 without contact
     clearance: tuple[float, ...]               # lowest tyre point above the road [m] (< 0: deflected)
     wheel_poses: tuple[tuple[float, ...], ...]  # 4 x (x, y, z, qx, qy, qz, qw)
+
+
+def front_strut_forces(leg: SuspensionLeg, bar: AntiRollBar, geo: FrontGeometry):
+    """f(q_l, qd_l, q_r, qd_r) -> (Q_l, Q_r, travel_l, travel_r): generalised forces [N] on the two
+    front strut joints from their coordinates [m] and rates [m/s].
+
+    The legs are wheel-referred: travel = q cos(tilt), and the leg force F (spring, stops, damper, with the
+    static preload; SuspensionLeg.force) plus the bar's +-k (travel_l - travel_r) acts on the joint as
+    -F cos(tilt) (virtual work). The bar is linear: AntiRollBar.force(d) = rate d."""
+    ct = geo.travel_per_q
+    force, k = leg.force, bar.rate
+
+    def forces(ql, vl, qr, vr):
+        tl, tr = ql * ct, qr * ct
+        farb = k * (tl - tr)
+        return (-(force(tl, vl * ct) + farb) * ct, -(force(tr, vr * ct) - farb) * ct, tl, tr)
+
+    return forces
+
+
+def rear_axle_forces(leg: SuspensionLeg, bar: AntiRollBar, geo: RearGeometry):
+    """f(q_h, qd_h, psi, psid) -> (Q_heave, Q_roll, travel_l, travel_r): generalised force [N] on the heave
+    joint and torque [N m] on the axle's roll joint, from heave [m], relative roll [rad] and their rates.
+
+    Seats at +-ys, dampers at +-yd, both at height e below the roll axis (RearGeometry): a seat's travel is
+    q_h +- ys sin(psi) + e (cos(psi) - 1), its Jacobian d(travel)/d(psi) = +-ys cos(psi) - e sin(psi); the
+    elastic part (spring and stops, SuspensionLeg.elastic_force, and the bar) acts at the seats, the damper
+    (SuspensionLeg.damper.force) at the mounts. The same function drives the van and the half-car rig."""
+    ys, yd, e = geo.spring_half_track, geo.damper_half_track, geo.mount_dz
+    elastic, damper, k = leg.elastic_force, leg.damper.force, bar.rate
+    sin, cos = math.sin, math.cos
+
+    def forces(qh, vh, psi, vpsi):
+        sp, cp = sin(psi), cos(psi)
+        drop = e * (cp - 1.0)
+        tl, tr = qh + ys * sp + drop, qh - ys * sp + drop
+        jl, jr = ys * cp - e * sp, -ys * cp - e * sp
+        dl, dr = yd * cp - e * sp, -yd * cp - e * sp
+        farb = k * (tl - tr)
+        el, er = elastic(tl) + farb, elastic(tr) - farb
+        fdl, fdr = damper(vh + dl * vpsi), damper(vh + dr * vpsi)
+        return -(el + er + fdl + fdr), -(el * jl + er * jr + fdl * dl + fdr * dr), tl, tr
+
+    return forces
 
 
 def euler_from_quaternion(q) -> tuple[float, float, float]:
@@ -270,11 +317,8 @@ class VanSim:
         driven = (0, 1) if v.driveline.driven_axle == "front" else (2, 3)
         return SimpleNamespace(
             state_j=self.susp_j + self.spin_j, torque_j=self.torque_j, wheel_l=self.wheel_l,
-            ct=geo.front.travel_per_q, ys=rg.spring_half_track, yd=rg.damper_half_track, e=rg.mount_dz,
-            front_force=self.front_leg.force, rear_elastic=self.rear_leg.elastic_force,
-            rear_damper=self.rear_leg.damper.force,
-            # the anti-roll bars are linear: AntiRollBar.force(d) = rate * d
-            kaf=self.front_arb.rate, kar=self.rear_arb.rate,
+            front=front_strut_forces(self.front_leg, self.front_arb, geo.front),
+            rear=rear_axle_forces(self.rear_leg, self.rear_arb, rg),
             r0=v.tyre.unloaded_radius,
             tyre_params=pack_tyre(v, self.dt, self.ground.friction, TORQUE_FADE_SPIN),
             brake_share=[0.5 * fb * rr[0], 0.5 * fb * rr[1], 0.5 * (1.0 - fb) * rr[2], 0.5 * (1.0 - fb) * rr[3]],
@@ -328,12 +372,10 @@ class VanSim:
         get_joints, get_links, rays = pb.getJointStates, pb.getLinkStates, pb.rayTestBatch
         set_motors, apply_force, step = pb.setJointMotorControlArray, pb.applyExternalForce, pb.stepSimulation
         TORQUE, WORLD = pb.TORQUE_CONTROL, pb.WORLD_FRAME
-        sqrt, sin, cos = math.sqrt, math.sin, math.cos
+        sqrt = math.sqrt
         c = self._const
         state_j, torque_j, wheel_l = c.state_j, c.torque_j, c.wheel_l
-        ct, ys, yd, e = c.ct, c.ys, c.yd, c.e
-        front_force, rear_elastic, rear_damper = c.front_force, c.rear_elastic, c.rear_damper
-        kaf, kar = c.kaf, c.kar
+        front, rear = c.front, c.rear
         r0, wheel, tp = c.r0, wheel_force, c.tyre_params
         offsets, n_rays, L = c.offsets, c.n_rays, c.ray_length
         # drive (equal torques on the driven wheels) and brake torques (against the spin, below)
@@ -366,23 +408,10 @@ class VanSim:
                         frm.append((px + o * hx, py + o * hy, pz))
                         to.append((px + o * hx, py + o * hy, pz - L))
             hits = rays(frm, to, physicsClientId=cid)
-            # ---- suspension: front struts (wheel-referred legs, travel = q cos(tilt)), front bar
+            # ---- suspension: generalised forces on the strut, heave and roll joints
             (qfl, vfl, *_), (qfr, vfr, *_), (qh, vh, *_), (psi, vpsi, *_) = js[0], js[1], js[2], js[3]
-            tfl, tfr = qfl * ct, qfr * ct
-            farb = kaf * (tfl - tfr)
-            ffl = front_force(tfl, vfl * ct) + farb
-            ffr = front_force(tfr, vfr * ct) - farb
-            # ---- rear axle: heave q_h and relative roll psi; seats at +-ys, dampers at +-yd, height e
-            sp, cp = sin(psi), cos(psi)
-            drop = e * (cp - 1.0)
-            tl, tr = qh + ys * sp + drop, qh - ys * sp + drop
-            jl, jr = ys * cp - e * sp, -ys * cp - e * sp       # d(travel)/d(psi) at the seats
-            dl, dr = yd * cp - e * sp, -yd * cp - e * sp       # ... at the damper mounts
-            rarb = kar * (tl - tr)
-            el, er = rear_elastic(tl) + rarb, rear_elastic(tr) - rarb
-            fdl, fdr = rear_damper(vh + dl * vpsi), rear_damper(vh + dr * vpsi)
-            q_heave = -(el + er + fdl + fdr)
-            q_roll = -(el * jl + er * jr + fdl * dl + fdr * dr)
+            q_fl, q_fr, tfl, tfr = front(qfl, vfl, qfr, vfr)
+            q_heave, q_roll, tl, tr = rear(qh, vh, psi, vpsi)
             # ---- tyres (fullcar_bullet.kernels.wheel_force: frame, load, slip, relaxation, MF, spin torque)
             sum_fx = sum_fy = 0.0
             for i in range(4):
@@ -421,8 +450,8 @@ class VanSim:
                     apply_force(body, wheel_l[i], (gx, gy, gz), (px, py, hz), WORLD, physicsClientId=cid)
                 elif not contact:
                     clear[i] = L - r0
-            set_motors(body, torque_j, TORQUE, forces=[-ffl * ct, -ffr * ct, q_heave, q_roll,
-                                                       tq[0], tq[1], tq[2], tq[3]], physicsClientId=cid)
+            set_motors(body, torque_j, TORQUE, forces=[q_fl, q_fr, q_heave, q_roll, tq[0], tq[1], tq[2], tq[3]],
+                       physicsClientId=cid)
             apply_force(body, -1, aero_f, aero_p, WORLD, physicsClientId=cid)
             step(physicsClientId=cid)
         self.steps += n
@@ -441,7 +470,8 @@ class VanSim:
         if not all(math.isfinite(c) for c in pos + orn + vel):
             raise SimulationError(f"the full car diverged at t = {self.t:.3f} s (non-finite body state)")
         roll, pitch, yaw = euler_from_quaternion(orn)
-        p, q, r = _rotate_inverse(orn, omg)
+        p, q, _ = _rotate_inverse(orn, omg)
+        r = omg[2]  # yaw velocity about the vertical (ISO 8855 intermediate axes); p, q about the body axes
         steer = tuple(s[0] for s in pb.getJointStates(body, self.steer_j, physicsClientId=cid))
         ls = pb.getLinkStates(body, self.wheel_l, computeForwardKinematics=1, physicsClientId=cid)
         poses = tuple(tuple(s[4]) + tuple(s[5]) for s in ls)

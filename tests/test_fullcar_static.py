@@ -1,0 +1,50 @@
+"""The van at rest (issue 5 credibility: static).
+
+Evidence: on flat ground with no inputs the van stays at its static ride height (drift < 1 mm over 5 s),
+its wheel loads are the vehicle description's axle loads (within 1 %), and a scaled (softer) suspension
+starts at its own static ride height instead of settling from the design one.
+"""
+
+import numpy as np
+import pytest
+
+from fullcar_bullet.sim import VanSim
+from lumped.suspension_set import AxleSetting, SuspensionSet
+from lumped.vehicle import GRAVITY
+
+
+def _rest(vehicle, suspension, seconds=5.0, dt=1e-3):
+    sim = VanSim(vehicle, suspension, dt)
+    try:
+        z0 = sim.measure().position[2]
+        zs, loads = [], None
+        for _ in range(int(round(seconds / 0.01))):
+            sim.set_controls(0.0, 0.0, 0.0, 0.0)
+            sim.advance(int(round(0.01 / dt)))
+            m = sim.measure()
+            zs.append(m.position[2])
+            loads = m.Fz
+            x, y = m.position[:2]
+        return z0, np.array(zs), loads, (x, y)
+    finally:
+        sim.close()
+
+
+def test_van_at_rest_stays_at_static_ride_height(vehicle):
+    z0, zs, loads, (x, y) = _rest(vehicle, SuspensionSet())
+    assert z0 == pytest.approx(vehicle.mass.sprung_cg_height, abs=1e-9)
+    assert np.max(np.abs(zs - z0)) < 1e-3
+    assert abs(x) < 1e-3 and abs(y) < 1e-3
+    front = (loads[0] + loads[1]) / GRAVITY
+    rear = (loads[2] + loads[3]) / GRAVITY
+    assert front == pytest.approx(vehicle.mass.front_axle_load, rel=0.01)
+    assert rear == pytest.approx(vehicle.mass.rear_axle_load, rel=0.01)
+    assert loads[0] == pytest.approx(loads[1], rel=1e-9)
+
+
+def test_softer_springs_start_at_their_own_ride_height(vehicle):
+    soft = SuspensionSet("soft", front=AxleSetting(spring_scale=(0.8, 0.8)), rear=AxleSetting(spring_scale=(0.8, 0.8)))
+    z0, zs, loads, _ = _rest(vehicle, soft, seconds=2.0)
+    assert z0 < vehicle.mass.sprung_cg_height - 0.01  # lower than the design ride height
+    assert np.max(np.abs(zs - z0)) < 1e-3  # ... and already in equilibrium there
+    assert (loads[0] + loads[1]) / GRAVITY == pytest.approx(vehicle.mass.front_axle_load, rel=0.01)
