@@ -26,6 +26,7 @@ from pathlib import Path
 import numpy as np
 
 from . import half_car, inputs, quarter_car
+from .characteristics import RIDE_HEIGHT_MODES
 from .errors import DataFileError, SimulationError
 from .objectives import Objective, ObjectiveContext, Term, body_acceleration, roll, tyre_force_change
 from .optimizer import METHODS, OptimisationResult, minimise
@@ -61,6 +62,7 @@ class Case:
     transient_cut: float  # s
     tyre_envelope: bool
     tyre_liftoff: bool
+    ride_height: str  # what a scaled spring keeps: "preserved" | "free_length"
     terms: tuple[Term, ...]
     normalise: bool
     variables: tuple[str, ...]
@@ -132,7 +134,8 @@ def case_from_dict(d: dict, source: str = "case") -> Case:
     if not isinstance(d["road"], dict) or "type" not in d["road"]:
         _fail(src, "road", "must be a road table with a 'type' (see lumped.roads.road_from_dict)")
     sim = d["simulation"]
-    _keys(src, sim, "simulation", {"speed", "duration", "dt", "transient_cut"}, {"tyre_envelope", "tyre_liftoff"})
+    _keys(src, sim, "simulation", {"speed", "duration", "dt", "transient_cut"},
+          {"tyre_envelope", "tyre_liftoff", "ride_height"})
     speed = _num(src, sim, "speed", "simulation", 0.1, 100.0)
     duration = _num(src, sim, "duration", "simulation", 0.1, 3600.0)
     dt = _num(src, sim, "dt", "simulation", 1e-5, 0.01)
@@ -142,6 +145,8 @@ def case_from_dict(d: dict, source: str = "case") -> Case:
     for k in ("tyre_envelope", "tyre_liftoff"):
         if k in sim and not isinstance(sim[k], bool):
             _fail(src, f"simulation.{k}", "must be true or false")
+    if "ride_height" in sim:
+        _choice(src, sim, "ride_height", "simulation", RIDE_HEIGHT_MODES)
     obj = d["objective"]
     _keys(src, obj, "objective", {"terms"}, {"normalise"})
     if not isinstance(obj["terms"], list) or not obj["terms"]:
@@ -222,6 +227,7 @@ def case_from_dict(d: dict, source: str = "case") -> Case:
     return Case(name=d["name"], title=d["title"], paper=str(d.get("paper", "")), model=model, spring=spring,
                 damper=damper, road=dict(d["road"]), speed=speed, duration=duration, dt=dt, transient_cut=cut,
                 tyre_envelope=sim.get("tyre_envelope", True), tyre_liftoff=sim.get("tyre_liftoff", True),
+                ride_height=sim.get("ride_height", "preserved"),
                 terms=tuple(terms), normalise=normalise, variables=tuple(variables), start=start,
                 lower=vectors["lower"], upper=vectors["upper"], reference=reference,
                 previous=d.get("previous"), landscape=dict(land), source=src, **kw)
@@ -314,7 +320,8 @@ class Problem:
         if c.reference is not None:
             ref = AxleSetting.from_dict(c.reference, "reference")
             rp = self._model().from_vehicle(vehicle, ref.spring, ref.damper, c.tyre_liftoff)
-            self.reference = self._run(rp.with_scales(spring=ref.spring_scale, damper=ref.damper_scale))
+            self.reference = self._run(rp.with_scales(spring=ref.spring_scale, damper=ref.damper_scale,
+                                                      ride_height=ref.ride_height))
 
     def _model(self):
         return quarter_car.QuarterCarParams if self.case.model == "quarter" else half_car.HalfCarParams
@@ -322,7 +329,7 @@ class Problem:
     def params(self, x, variables=None):
         """Model parameters of design vector ``x`` (of ``variables``, default this case's)."""
         s = _scales(self.case.variables if variables is None else variables, x)
-        return self.base.with_scales(spring=s.get("spring"), damper=s.get("damper"))
+        return self.base.with_scales(spring=s.get("spring"), damper=s.get("damper"), ride_height=self.case.ride_height)
 
     def _run(self, p):
         if self.case.model == "quarter":
@@ -342,7 +349,8 @@ class Problem:
         """The design as an axle setting of a suspension set (for the full-vehicle verification)."""
         s = _scales(self.case.variables, x)
         return AxleSetting(spring=self.case.spring, damper=self.case.damper,
-                           spring_scale=s.get("spring", (1.0, 1.0)), damper_scale=s.get("damper", (1.0, 1.0)))
+                           spring_scale=s.get("spring", (1.0, 1.0)), damper_scale=s.get("damper", (1.0, 1.0)),
+                           ride_height=self.case.ride_height)
 
 
 @dataclass

@@ -495,14 +495,32 @@ class AntiRollBar:
 # --------------------------------------------------------------------------------------------------------
 # A complete suspension leg: what sits between one wheel (or spring seat) and the body.
 
+RIDE_HEIGHT_MODES = ("preserved", "free_length")
+
+
+def _solve_deflection(spring, load: float, guess: float) -> float:
+    """Deflection [m] at which ``spring`` carries ``load`` [N] (monotone spring, bracketed search)."""
+    from scipy.optimize import brentq
+
+    g = lambda x: spring.force(x) - load  # noqa: E731
+    lo, hi = guess - 0.05, guess + 0.05
+    while g(lo) > 0.0 and lo > guess - 5.0:
+        lo -= 0.25
+    while g(hi) < 0.0 and hi < guess + 5.0:
+        hi += 0.25
+    if g(lo) > 0.0 or g(hi) < 0.0:
+        raise ValueError(f"the scaled spring cannot carry the design load {load:.1f} N")
+    return float(brentq(g, lo, hi, xtol=1e-13, rtol=1e-15))
+
 @dataclass(frozen=True)
 class SuspensionLeg:
     """Spring, damper and stops of one corner or one side of an axle.
 
     The suspension ``travel`` [m] is measured from the design ride height (positive in bump); the spring
-    sees deflection ``design_deflection + travel`` from its free length. ``design_deflection`` is the
-    deflection at which the *base* (unscaled) spring carries the design static load, so the stops keep
-    their geometric position when the optimiser scales the spring and the ride height changes.
+    sees deflection ``design_deflection + travel`` from its free length. For the base (unscaled) spring,
+    ``design_deflection`` is where it carries the design static load; how a scaled spring sets it is the
+    ``ride_height`` option of :meth:`with_scales`. The stops keep their clearances from the design ride
+    height either way.
     """
 
     spring: Linear | Table
@@ -510,6 +528,11 @@ class SuspensionLeg:
     bump_stop: BumpStop
     rebound_stop: ReboundStop
     design_deflection: float
+    base_design_deflection: float | None = None  # of the unscaled spring; defaults to design_deflection
+
+    def __post_init__(self):
+        if self.base_design_deflection is None:
+            object.__setattr__(self, "base_design_deflection", float(self.design_deflection))
 
     def spring_force(self, travel: float) -> float:
         return self.spring.force(self.design_deflection + travel)
@@ -539,16 +562,40 @@ class SuspensionLeg:
         return float(brentq(g, lo, hi, xtol=1e-12, rtol=1e-14))
 
     def with_scales(self, spring: tuple[float, float] | float | None = None,
-                    damper: tuple[float, float] | float | None = None) -> SuspensionLeg:
-        """Copy with the spring and/or damper scaled (eq. 25); a float means the same factor both ways."""
+                    damper: tuple[float, float] | float | None = None,
+                    ride_height: str = "preserved") -> SuspensionLeg:
+        """Copy with the spring and/or damper scaled (eq. 25); a float means the same factor both ways.
+
+        ``ride_height`` says what a scaled spring keeps fixed:
+
+        * ``"preserved"`` (default): the design ride height. The spring's free length (leaf camber, seat
+          preload) is re-chosen so that the scaled spring carries the same design load at zero travel --
+          how a spring rate is changed in practice, where ride height is a packaging constraint. The stops
+          keep their clearances, and the static equilibrium stays at the design ride height.
+        * ``"free_length"``: the spring's free length. The scaled spring then sags to a new static
+          position (a softer spring sits lower, closer to the bump stop), the literal reading of eq. 25
+          applied to a force-deflection curve measured from the free length.
+        """
+        if ride_height not in RIDE_HEIGHT_MODES:
+            raise ValueError(f"ride_height must be one of {RIDE_HEIGHT_MODES}, got {ride_height!r}")
         leg = self
         if spring is not None:
             c, e = (spring, spring) if isinstance(spring, (int, float)) else spring
-            leg = replace(leg, spring=leg.spring.with_scale(c, e))
+            scaled = leg.spring.with_scale(c, e)
+            deflection = self.base_design_deflection
+            if ride_height == "preserved":
+                load = self.design_load
+                deflection = _solve_deflection(scaled, load, self.base_design_deflection)
+            leg = replace(leg, spring=scaled, design_deflection=deflection)
         if damper is not None:
             c, e = (damper, damper) if isinstance(damper, (int, float)) else damper
             leg = replace(leg, damper=leg.damper.with_scale(c, e))
         return leg
+
+    @property
+    def design_load(self) -> float:
+        """Force [N] of the base (unscaled) spring at the base design deflection: the design static load."""
+        return self.spring.with_scale(1.0).force(self.base_design_deflection)
 
     @property
     def is_linear(self) -> bool:

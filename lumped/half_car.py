@@ -96,9 +96,10 @@ class HalfCarParams:
                    tyre_half_track=0.5 * g.track_rear, leg=vehicle.rear_leg(spring, damper),
                    anti_roll_bar=arb, tyre_liftoff=tyre_liftoff)
 
-    def with_scales(self, spring=None, damper=None) -> HalfCarParams:
-        """Scale the spring and/or damper of both sides (eq. 25; the paper keeps both sides identical)."""
-        return replace(self, leg=self.leg.with_scales(spring=spring, damper=damper))
+    def with_scales(self, spring=None, damper=None, ride_height: str = "preserved") -> HalfCarParams:
+        """Scale the spring and/or damper of both sides (eq. 25; the paper keeps both sides identical).
+        ``ride_height``: see :meth:`lumped.characteristics.SuspensionLeg.with_scales`."""
+        return replace(self, leg=self.leg.with_scales(spring=spring, damper=damper, ride_height=ride_height))
 
     @cached_property
     def static_travel(self) -> float:

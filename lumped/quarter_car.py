@@ -72,9 +72,10 @@ class QuarterCarParams:
                    tyre_stiffness=vehicle.tyre.vertical_stiffness, tyre_damping=vehicle.tyre.vertical_damping,
                    leg=vehicle.front_leg(spring, damper), tyre_liftoff=tyre_liftoff)
 
-    def with_scales(self, spring=None, damper=None) -> QuarterCarParams:
-        """Scale the spring and/or damper (eq. 25); each is a factor or a (compression, extension) pair."""
-        return replace(self, leg=self.leg.with_scales(spring=spring, damper=damper))
+    def with_scales(self, spring=None, damper=None, ride_height: str = "preserved") -> QuarterCarParams:
+        """Scale the spring and/or damper (eq. 25); each is a factor or a (compression, extension) pair.
+        ``ride_height``: see :meth:`lumped.characteristics.SuspensionLeg.with_scales`."""
+        return replace(self, leg=self.leg.with_scales(spring=spring, damper=damper, ride_height=ride_height))
 
     @cached_property
     def static_travel(self) -> float:

@@ -9,6 +9,7 @@ This is what the optimiser produces and what the full-vehicle verification consu
     damper = "nonlinear"
     spring_scale = [1.0, 1.0]    # (compression, extension) factors of eq. 25
     damper_scale = [0.93, 0.93]
+    ride_height = "preserved"    # a scaled spring keeps the design ride height (or "free_length")
     [rear]
     ...
 """
@@ -21,7 +22,7 @@ import tomllib
 from dataclasses import dataclass, field
 from pathlib import Path
 
-from .characteristics import SuspensionLeg
+from .characteristics import RIDE_HEIGHT_MODES, SuspensionLeg
 from .errors import DataFileError
 from .vehicle import Vehicle
 
@@ -48,23 +49,26 @@ class AxleSetting:
     damper: str = "linear"
     spring_scale: tuple[float, float] = (1.0, 1.0)
     damper_scale: tuple[float, float] = (1.0, 1.0)
+    ride_height: str = "preserved"  # what a scaled spring keeps: "preserved" | "free_length"
 
     def __post_init__(self):
         for what in ("spring", "damper"):
             if getattr(self, what) not in _VARIANTS:
                 raise DataFileError(f"{what} variant must be one of {_VARIANTS}, got {getattr(self, what)!r}")
+        if self.ride_height not in RIDE_HEIGHT_MODES:
+            raise DataFileError(f"ride_height must be one of {RIDE_HEIGHT_MODES}, got {self.ride_height!r}")
         object.__setattr__(self, "spring_scale", _pair(self.spring_scale, "spring_scale"))
         object.__setattr__(self, "damper_scale", _pair(self.damper_scale, "damper_scale"))
 
     def to_dict(self) -> dict:
         return {"spring": self.spring, "damper": self.damper, "spring_scale": list(self.spring_scale),
-                "damper_scale": list(self.damper_scale)}
+                "damper_scale": list(self.damper_scale), "ride_height": self.ride_height}
 
     @classmethod
     def from_dict(cls, d: dict, where: str) -> AxleSetting:
         if not isinstance(d, dict):
             raise DataFileError(f"{where}: must be a table")
-        allowed = {"spring", "damper", "spring_scale", "damper_scale"}
+        allowed = {"spring", "damper", "spring_scale", "damper_scale", "ride_height"}
         unknown = sorted(set(d) - allowed)
         if unknown:
             raise DataFileError(f"{where}: unknown key(s) {', '.join(unknown)}; allowed: {', '.join(sorted(allowed))}")
@@ -74,6 +78,11 @@ class AxleSetting:
                 if d[k] not in _VARIANTS:
                     raise DataFileError(f"{where}.{k}: must be 'linear' or 'nonlinear', got {d[k]!r}")
                 kw[k] = d[k]
+        if "ride_height" in d:
+            if d["ride_height"] not in RIDE_HEIGHT_MODES:
+                raise DataFileError(f"{where}.ride_height: must be one of {RIDE_HEIGHT_MODES}, "
+                                    f"got {d['ride_height']!r}")
+            kw["ride_height"] = d["ride_height"]
         for k in ("spring_scale", "damper_scale"):
             if k in d:
                 kw[k] = _pair(d[k], f"{where}.{k}")
@@ -91,12 +100,14 @@ class SuspensionSet:
     def front_leg(self, vehicle: Vehicle) -> SuspensionLeg:
         """Wheel-referred leg of one front corner."""
         f = self.front
-        return vehicle.front_leg(f.spring, f.damper).with_scales(spring=f.spring_scale, damper=f.damper_scale)
+        return vehicle.front_leg(f.spring, f.damper).with_scales(spring=f.spring_scale, damper=f.damper_scale,
+                                                                 ride_height=f.ride_height)
 
     def rear_leg(self, vehicle: Vehicle) -> SuspensionLeg:
         """Leg of one rear side (spring seat / damper mount)."""
         r = self.rear
-        return vehicle.rear_leg(r.spring, r.damper).with_scales(spring=r.spring_scale, damper=r.damper_scale)
+        return vehicle.rear_leg(r.spring, r.damper).with_scales(spring=r.spring_scale, damper=r.damper_scale,
+                                                                ride_height=r.ride_height)
 
     def to_dict(self) -> dict:
         return {"name": self.name, "front": self.front.to_dict(), "rear": self.rear.to_dict()}

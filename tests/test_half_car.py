@@ -109,7 +109,10 @@ def test_static_equilibrium(vehicle, nonlinear, linear):
         assert r.F_tyre_L[0] + r.F_tyre_R[0] == pytest.approx(vehicle.mass.rear_axle_load * GRAVITY, rel=1e-12)
     w = 0.5 * linear.sprung_mass * GRAVITY
     k = linear.leg.spring.coefficient
-    assert linear.with_scales(spring=0.8).static_travel == pytest.approx(w / (0.8 * k) - w / k, rel=1e-9)
+    assert linear.with_scales(spring=0.8, ride_height="free_length").static_travel == pytest.approx(
+        w / (0.8 * k) - w / k, rel=1e-9)
+    for p in (linear, nonlinear):
+        assert p.with_scales(spring=(0.7, 0.7)).static_travel == pytest.approx(0.0, abs=1e-10)
 
 
 def test_roll_stiffness_from_the_model(linear):

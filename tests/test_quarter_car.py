@@ -75,8 +75,14 @@ def test_static_sag_is_weight_over_stiffness(linear):
     k = linear.leg.spring.coefficient
     w = linear.sprung_mass * GRAVITY
     assert linear.leg.design_deflection == pytest.approx(w / k, rel=1e-12)
-    stiffer = linear.with_scales(spring=1.25)
+    # at a fixed free length the scaled spring sags to W / (C k)
+    stiffer = linear.with_scales(spring=1.25, ride_height="free_length")
     assert stiffer.static_travel == pytest.approx(w / (1.25 * k) - w / k, rel=1e-9)
+    # by default the free length is re-chosen so that the design ride height is kept
+    kept = linear.with_scales(spring=1.25)
+    assert kept.static_travel == pytest.approx(0.0, abs=1e-12)
+    assert kept.leg.design_deflection == pytest.approx(w / (1.25 * k), rel=1e-12)
+    assert kept.leg.spring_force(0.0) == pytest.approx(w, rel=1e-12)
     assert linear.static_tyre_deflection == pytest.approx((linear.sprung_mass + linear.unsprung_mass) * GRAVITY
                                                           / linear.tyre_stiffness)
 
