@@ -144,9 +144,17 @@ def test_characteristic_curves(which, request):
         assert f0 == pytest.approx(load, rel=1e-9)
         # the plotted curve passes through the static load at the static position
         assert np.interp(s0, sp["travel"], sp["elastic"][key]) == pytest.approx(load, rel=5e-3)
-        # eq. 25: scaled curve = base curve x scale factor, spring and damper
+        # eq. 25: scaled curve = base curve x scale factor (spring: on its own deflection axis; the
+        # plotted travel axis is shifted by the re-chosen free length that keeps the ride height)
         c_spring, c_damper = x  # design variables (spring, damper)
-        np.testing.assert_allclose(sp["force"][key], c_spring * sp["force"]["base"], rtol=1e-12, atol=1e-9)
+        leg, base_leg = res.problem.params(x).leg, base.leg
+        deflection = base_leg.design_deflection + sp["travel"]
+        np.testing.assert_allclose(leg.spring.force_array(deflection),
+                                   c_spring * base_leg.spring.force_array(deflection), rtol=1e-12, atol=1e-9)
+        np.testing.assert_allclose(sp["force"][key], leg.spring.force_array(leg.design_deflection + sp["travel"]),
+                                   rtol=1e-12, atol=1e-9)
+        if res.case.ride_height == "preserved":
+            assert s0 == pytest.approx(0.0, abs=1e-9)
         np.testing.assert_allclose(dp["force"][key], c_damper * dp["force"]["base"], rtol=1e-12, atol=1e-9)
         assert d["scales"][key] == {"spring": (c_spring, c_spring), "damper": (c_damper, c_damper)}
     # the base design carries the load at zero travel (the design ride height)
