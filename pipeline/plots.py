@@ -450,3 +450,78 @@ def case_figures(result, out_dir, landscape=None, formats=("png", "svg")) -> lis
     for kind, build in builders:
         paths += _save(build(), out / f"{name}_{kind}", formats)
     return paths
+
+
+# ------------------------------------------------------------------------------------------------------
+# Full-vehicle verification (paper Fig. 36-39)
+
+SET_COLOURS = {"initial": "#1f77b4", "linear optimum": "#2ca02c", "nonlinear optimum": "#d62728"}
+_MANOEUVRE_FIGURES = {"iso3888_1_dlc": "paper Fig. 36-39, CarMaker DLC"}
+
+
+def _set_colour(name: str, i: int) -> str:
+    return SET_COLOURS.get(name, VARIABLE_COLOURS[i % len(VARIABLE_COLOURS)])
+
+
+def verification_figure(manoeuvre: str, runs: dict) -> Figure:
+    """Roll angle, roll rate, lateral acceleration and handwheel angle against time for each suspension
+    set in one manoeuvre (``runs``: set name -> RunRecord)."""
+    fig = Figure(figsize=(11, 9.5), layout="constrained")
+    axes = fig.subplots(4, 1, sharex=True)
+    deg = 180.0 / math.pi
+    panels = (("roll", deg, "roll angle [deg]", "peak_roll", "deg"),
+              ("roll_rate", deg, "roll rate [deg/s]", "peak_roll_rate", "deg/s"),
+              ("ay", 1.0, "lateral acceleration [m/s²]", "peak_ay", "m/s²"),
+              ("steer_handwheel", deg, "handwheel angle [deg]", None, ""))
+    for i, (name, rec) in enumerate(runs.items()):
+        colour = _set_colour(name, i)
+        for ax, (sig, k, _, peak, unit) in zip(axes, panels):
+            label = name
+            if peak is not None and peak in rec.summary:
+                label = f"{name} (peak {rec.summary[peak] * k:.2f} {unit})"
+            ax.plot(rec.t, rec[sig] * k, color=colour, lw=1.2, label=label)
+    for ax, (_, _, ylabel, _, _) in zip(axes, panels):
+        ax.set_ylabel(ylabel)
+        _grid(ax)
+        ax.legend(fontsize=8, loc="upper right")
+    axes[-1].set_xlabel("time [s]")
+    where = _MANOEUVRE_FIGURES.get(manoeuvre, "no counterpart in the paper")
+    fig.suptitle(f"{manoeuvre}: full-vehicle verification of the suspension sets ({where})")
+    return fig
+
+
+def verification_summary_figure(records: dict) -> Figure:
+    """Peak and r.m.s. roll angle and roll rate of every set in every manoeuvre, as grouped bars."""
+    fig = Figure(figsize=(11, 7), layout="constrained")
+    axes = fig.subplots(2, 2)
+    deg = 180.0 / math.pi
+    keys = (("peak_roll", "peak roll angle [deg]"), ("rms_roll", "r.m.s. roll angle [deg]"),
+            ("peak_roll_rate", "peak roll rate [deg/s]"), ("rms_roll_rate", "r.m.s. roll rate [deg/s]"))
+    manoeuvres = list(records)
+    sets = list(next(iter(records.values())))
+    width = 0.8 / max(1, len(sets))
+    for ax, (key, label) in zip(axes.ravel(), keys):
+        for j, name in enumerate(sets):
+            vals = [records[m][name].summary.get(key, float("nan")) * deg for m in manoeuvres]
+            xs = np.arange(len(manoeuvres)) + (j - (len(sets) - 1) / 2) * width
+            ax.bar(xs, vals, width=width, color=_set_colour(name, j), label=name)
+        ax.set_xticks(np.arange(len(manoeuvres)), manoeuvres, fontsize=8)
+        ax.set_ylabel(label)
+        _grid(ax)
+    axes[0, 0].legend(fontsize=8)
+    fig.suptitle("Roll of the suspension sets in the verification manoeuvres (paper: the nonlinear optimum "
+                 "rolls least)")
+    return fig
+
+
+def verification_figures(records: dict, out_dir, formats=("png", "svg")) -> list[Path]:
+    """``records``: manoeuvre -> set name -> RunRecord. Writes one time-history figure per manoeuvre
+    (``<manoeuvre>_roll``) and one summary bar chart (``verification_roll_summary``)."""
+    out = Path(out_dir)
+    out.mkdir(parents=True, exist_ok=True)
+    paths: list[Path] = []
+    for manoeuvre, runs in records.items():
+        paths += _save(verification_figure(manoeuvre, runs), out / f"{manoeuvre}_roll", formats)
+    if records:
+        paths += _save(verification_summary_figure(records), out / "verification_roll_summary", formats)
+    return paths
