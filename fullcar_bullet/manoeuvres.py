@@ -117,6 +117,7 @@ SCHEMAS: dict[str, dict[str, dict[str, F]]] = {
             "run_in_s": F("float", 0.5, 30.0, 2.0),
             "two_wheel_lift_in": F("float", 0.0, 20.0),
         },
+        "driver": _DRIVER,  # keeps the van straight during the run-ins
         "simulation": _SIMULATION,
     },
     "combined": {

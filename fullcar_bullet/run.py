@@ -223,6 +223,9 @@ def _course_run(ctx: _Context, course, path: RefPath, entry_speed: float, coast:
                 target = float("nan")
             else:
                 drive, brake = speed_ctl(target, m.speed, ctx.sample_dt, accel)
+                if brake_start is not None and target == 0.0:
+                    # the target is reached: the driver holds the brake (it fades out at zero wheel speed)
+                    drive, brake = 0.0, max(brake, ctx.vehicle.mass.total * stop[1])
             session.sample(m, delta * ratio, target, driver.lateral_error)
             if course.x_start - reach <= x <= course.x_end + reach:
                 corners = wheel_corner_points(m.wheel_poses, 0.5 * ctx.vehicle.tyre.width, ctx.half_lengths)
@@ -269,8 +272,8 @@ def _course_run(ctx: _Context, course, path: RefPath, entry_speed: float, coast:
 
 
 def _standstill_check(record_t, s, t_stop: float) -> dict:
-    """Speed and longitudinal-acceleration scatter after standstill (chatter check)."""
-    w = record_t >= t_stop
+    """Speed and longitudinal-acceleration scatter from 0.5 s after standstill on (chatter check)."""
+    w = record_t >= t_stop + 0.5
     if not np.any(w):
         return {}
     return {"standstill_max_speed": float(np.max(s["speed"][w])),
@@ -298,16 +301,15 @@ def _run_dlc(ctx: _Context) -> RunRecord:
 def _run_combined(ctx: _Context) -> RunRecord:
     """The paper's combined ride-and-handling scenario: an irregular road with a disturbance (a heightfield
     from lumped.roads), a gap, an ISO 3888-1 double lane change, then a stop and a standstill hold.
-    shorten scales the road length (>= 100 m) and the standstill hold (>= half of it)."""
+    shorten scales the standstill hold (>= half of it) and the length of a "rough" preset road (>= 100 m);
+    a road given part by part is kept as it is. ``seed`` replaces every seed in the road table."""
     from lumped.roads import road_from_dict
 
     m = ctx.m
     rd, c, st = m["road"], m["course"], m["stop"]
-    road_data = dict(m.road)
-    if ctx.seed is not None and "seed" in road_data:
-        road_data["seed"] = int(ctx.seed)
-    if ctx.shorten < 1.0 and "length" in road_data:
-        road_data["length"] = max(100.0, float(road_data["length"]) * ctx.shorten)
+    road_data = _reseed(m.road, ctx.seed)
+    if ctx.shorten < 1.0 and road_data.get("type") == "rough":
+        road_data["length"] = max(100.0, float(road_data.get("length", 400.0)) * ctx.shorten)
     try:
         road = road_from_dict(road_data, context={"track_width": ctx.track})
     except ValueError as e:
@@ -320,11 +322,10 @@ def _run_combined(ctx: _Context) -> RunRecord:
     x_stop = x_brake + v0 * v0 / (2.0 * st["deceleration_mps2"])
     path = ctx.course_path(course, -20.0, x_stop + 80.0)
     sim_cfg = m["simulation"]
-    ys = course.cones[:, 1]
-    # one heightfield under the whole drive (flat outside the road), from behind the start to past the stop
-    hf = road_heightfield(road, x_road, x_stop + 40.0, float(ys.min()) - 4.0, float(ys.max()) + 4.0, ctx.track,
-                          dx=sim_cfg["road_dx_m"], dy=sim_cfg["road_dy_m"])
-    hf = _extend_back(hf, -30.0)
+    # the heightfield spans the irregular road (and 4 m of flat either side); flat slabs carry the rest
+    half = 0.5 * ctx.track + 3.0
+    hf = road_heightfield(road, x_road - 4.0, x_road + road.length + 4.0, -half, half, ctx.track,
+                          dx=sim_cfg["road_dx_m"], dy=sim_cfg["road_dy_m"], s0=x_road)
     ctx.start(path.as_array(), course.cones).new_segment(m.name, 0.0)
     hold = st["standstill_s"] * max(ctx.shorten, 0.5)
     res = _course_run(ctx, course, path, v0, False, x_stop, Ground(hf, rd["friction"]),
@@ -345,15 +346,14 @@ def _run_combined(ctx: _Context) -> RunRecord:
     return _finish(ctx, summary)
 
 
-def _extend_back(hf, x_new_start: float):
-    """Prepend flat (zero-height) rows so the heightfield starts at ``x_new_start`` [m]."""
-    from .world import HeightfieldSpec
-
-    n_extra = int(round((hf.x0 - x_new_start) / hf.dx))
-    if n_extra <= 0:
-        return hf
-    h = np.vstack([np.zeros((n_extra, hf.h.shape[1])), hf.h])
-    return HeightfieldSpec(x0=hf.x0 - n_extra * hf.dx, y0=hf.y0, dx=hf.dx, dy=hf.dy, h=h)
+def _reseed(road: dict, seed: int | None) -> dict:
+    """A copy of a road table with every ``seed`` (also in composite parts) replaced by ``seed``."""
+    out = dict(road)
+    if seed is not None and "seed" in out:
+        out["seed"] = int(seed)
+    if "parts" in out:
+        out["parts"] = [_reseed(p, seed) for p in out["parts"]]
+    return out
 
 
 # ------------------------------------------------------------------------------------------------------
@@ -640,8 +640,8 @@ def _run_fishhook(ctx: _Context) -> RunRecord:
             out = _run_fishhook_once(ctx, mph * MPH, first, amplitude, label)
             out["label"] = label
             runs.append(out)
-            ctx.session.event(ctx.session.last_time, "fishhook_result", **{k: (float(v) if isinstance(v, float)
-                                                                                 else v) for k, v in out.items()})
+            session = ctx.session
+            session.event(session.last_time - session.t_offset, "fishhook_result", **out)
             if out["tip_up"] or out["rollover"]:
                 break  # NHTSA: a termination condition ends the speed series of this sequence
     t, sig = ctx.collected("roll", "roll_rate", "ay", "Fz")

@@ -71,7 +71,8 @@ RAY_MARGIN = 0.15
 @dataclass(frozen=True)
 class Ground:
     """What the van drives on: ``heightfield`` None for a flat plane at z = 0, else a
-    :class:`~fullcar_bullet.world.HeightfieldSpec`; ``friction`` is the Magic Formula's lambda_mu [-]."""
+    :class:`~fullcar_bullet.world.HeightfieldSpec` with flat slabs (top at z = 0) before and after it;
+    ``friction`` is the Magic Formula's lambda_mu [-]."""
 
     heightfield: world.HeightfieldSpec | None = None
     friction: float = 1.0
@@ -229,10 +230,13 @@ class VanSim:
     def _setup(self, urdf, start, speed, yaw_rate, steer):
         v, geo = self.vehicle, self.geometry
         links = links_for(v, "van")
-        if self.ground.heightfield is None:
+        hf = self.ground.heightfield
+        if hf is None:
             self.ground_id = world.add_plane(self.cid)
         else:
-            self.ground_id = world.add_heightfield(self.cid, self.ground.heightfield)
+            self.ground_id = world.add_heightfield(self.cid, hf)
+            world.add_flat_slab(self.cid, hf.x0 - 2000.0, hf.x0)
+            world.add_flat_slab(self.cid, hf.x1, hf.x1 + 2000.0)
         loads = static_wheel_loads(v)
         self.static_loads = loads
         s0f = self.front_leg.static_travel(v.front_spring_design_load)

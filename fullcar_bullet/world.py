@@ -53,7 +53,7 @@ def add_plane(cid: int) -> int:
     return pb.createMultiBody(0, shape, physicsClientId=cid)
 
 
-@dataclass(frozen=True)
+@dataclass(frozen=True, eq=False)
 class HeightfieldSpec:
     """A heightfield grid: ``x0`` [m] world x of the first row of points, spacings ``dx``, ``dy`` [m],
     heights ``h`` [m] of shape (nx, ny) with h[i, j] at (x0 + i dx, y0 + j dy)."""
@@ -63,6 +63,11 @@ class HeightfieldSpec:
     dx: float
     dy: float
     h: np.ndarray
+
+    @property
+    def x1(self) -> float:
+        """World x of the last row [m]."""
+        return self.x0 + (self.h.shape[0] - 1) * self.dx
 
     def height(self, x, y):
         """Bilinear interpolation of the grid [m] (a check of what Bullet triangulates)."""
@@ -77,24 +82,34 @@ class HeightfieldSpec:
 
 
 def road_heightfield(road, x_start: float, x_end: float, y_min: float, y_max: float, track: float,
-                     dx: float = 0.05, dy: float = 0.25) -> HeightfieldSpec:
-    """Sample a road of :mod:`lumped.roads` onto a grid.
+                     dx: float = 0.05, dy: float = 0.25, s0: float | None = None) -> HeightfieldSpec:
+    """Sample a road of :mod:`lumped.roads` onto a grid from x_start to x_end, y_min to y_max [m].
 
-    The road's distance coordinate is world x - ``x_start`` [m]; its left track lies at y = +track/2 and its
-    right track at y = -track/2 [m]. Across the road the height is interpolated linearly between the two
-    tracks and constant outside them, so one road definition gives both wheel tracks of the lumped models
-    and the full car. Outside [0, road.length] the road module gives zero height (flat run-in/run-out).
+    The road's distance coordinate is world x - ``s0`` [m] (default ``x_start``); its left track lies at
+    y = +track/2 and its right track at y = -track/2 [m]. Across the road the height is interpolated
+    linearly between the two tracks and constant outside them, so one road definition gives both wheel
+    tracks of the lumped models and the full car. Outside [0, road.length] the road module gives zero
+    height (flat run-in and run-out).
     """
     nx = int(round((x_end - x_start) / dx)) + 1
     ny = int(round((y_max - y_min) / dy)) + 1
     xs = x_start + np.arange(nx) * dx
     ys = y_min + np.arange(ny) * dy
-    s = xs - x_start
+    s = xs - (x_start if s0 is None else s0)
     left = np.asarray(road.height(s, "left"), dtype=float)
     right = np.asarray(road.height(s, "right"), dtype=float)
     w = np.clip((ys + 0.5 * track) / track, 0.0, 1.0)  # 0 on the right track, 1 on the left
     h = right[:, None] + (left - right)[:, None] * w[None, :]
     return HeightfieldSpec(x0=float(x_start), y0=float(y_min), dx=float(dx), dy=float(dy), h=h)
+
+
+def add_flat_slab(cid: int, x0: float, x1: float, half_width: float = 60.0) -> int:
+    """A flat slab whose top is the plane z = 0 between x0 and x1 [m] (|y| <= half_width [m]): the flat road
+    before and after a heightfield, which must not overlap it (a plane would hide the heightfield's dips)."""
+    thick = 0.5
+    shape = pb.createCollisionShape(pb.GEOM_BOX, halfExtents=[0.5 * (x1 - x0), half_width, thick],
+                                    physicsClientId=cid)
+    return pb.createMultiBody(0, shape, basePosition=[0.5 * (x0 + x1), 0.0, -thick], physicsClientId=cid)
 
 
 def add_heightfield(cid: int, spec: HeightfieldSpec) -> int:
