@@ -69,8 +69,9 @@ def write_report(out: Path, doc: dict, results=None) -> Path:
              f"software {html.escape(str(doc.get('software_version')))}; status <b>{html.escape(doc['status'])}</b>; "
              f"total {doc['timings_s'].get('total', float('nan')):.1f} s. "
              f"Summary data: {_link(out, 'summary.json')}.</p>")
-    if doc.get("missing"):
-        h.append("<p class='note'>Missing outputs: " + ", ".join(html.escape(m) for m in doc["missing"]) + "</p>")
+    missing = [m for m in doc.get("missing", []) if m != "report.html"]  # this file is being written
+    if missing:
+        h.append("<p class='note'>Missing outputs: " + ", ".join(html.escape(m) for m in missing) + "</p>")
     # cases
     h.append("<h2>Optimisation cases (lumped models)</h2><table><tr><th class='l'>case</th><th class='l'>paper</th>"
              "<th class='l'>design variables: start &rarr; optimum</th><th>objective start</th><th>objective optimum"
