@@ -39,7 +39,7 @@ from lumped.vehicle import Vehicle
 from . import world
 from .kernels import pack_tyre, wheel_force
 from .model import RIG_JOINTS, VanGeometry
-from .sim import TORQUE_FADE_SPIN, VanSim, rear_axle_forces
+from .sim import VanSim, rear_axle_forces
 from .urdf import build_urdf, links_for
 
 POST_HALF_SIZE = (0.4, 0.3, 0.05)  # m: a post's top plate, larger than a contact patch
@@ -112,7 +112,7 @@ class HalfCarRig:
             pb.resetJointState(self.body, self.rig_j[0], -s0, 0.0, physicsClientId=self.cid)
             pb.resetJointState(self.body, self.axle_j[0], s0, 0.0, physicsClientId=self.cid)
             self.forces = rear_axle_forces(self.leg, vehicle.rear.anti_roll_bar, self.geometry.rear)
-            self.tyre_params = pack_tyre(vehicle, self.dt, 1.0, TORQUE_FADE_SPIN)
+            self.tyre_params = pack_tyre(vehicle, self.dt, 1.0)
             self.posts = [_post(self.cid), _post(self.cid)]
             wheels = pb.getLinkStates(self.body, self.wheel_l, computeForwardKinematics=1, physicsClientId=self.cid)
             self.post_xy = [(w[0][0], w[0][1]) for w in wheels]
@@ -162,7 +162,7 @@ class HalfCarRig:
                 hz = hit[3][2] if contact else pz - L
                 nx, ny, nz = hit[4] if contact else (0.0, 0.0, 1.0)
                 res = wheel_force(self.tyre_params, 1.0 if contact else 0.0, px, py, pz, qx, qy, qz, qw, vx, vy,
-                                  vz, wx, wy, wz, 0.0, hz, nx, ny, nz, gv, ux[i], uy[i], 0.0, 0.0)
+                                  vz, wx, wy, wz, 0.0, hz, nx, ny, nz, gv, ux[i], uy[i])
                 fz[i] = res[3]
                 if fz[i] > 0.0:  # radial force only: the half car has no horizontal tyre forces
                     pb.applyExternalForce(body, self.wheel_l[i], (fz[i] * nx, fz[i] * ny, fz[i] * nz), (px, py, hz),

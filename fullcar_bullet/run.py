@@ -271,13 +271,18 @@ def _course_run(ctx: _Context, course, path: RefPath, entry_speed: float, coast:
         sim.close()
 
 
+STANDSTILL_SETTLE = 1.5  # s: the body's pitch rebound after the stop is left out of the standstill check
+
+
 def _standstill_check(record_t, s, t_stop: float) -> dict:
-    """Speed and longitudinal-acceleration scatter from 0.5 s after standstill on (chatter check)."""
-    w = record_t >= t_stop + 0.5
+    """Chatter check of the standstill hold: from STANDSTILL_SETTLE after the stop on, the largest CG speed
+    [m/s], the scatter of ax [m/s^2] and the distance crept [m]."""
+    w = record_t >= t_stop + STANDSTILL_SETTLE
     if not np.any(w):
         return {}
     return {"standstill_max_speed": float(np.max(s["speed"][w])),
-            "standstill_ax_std": float(np.std(s["ax"][w]))}
+            "standstill_ax_std": float(np.std(s["ax"][w])),
+            "standstill_creep": float(np.ptp(s["x"][record_t >= t_stop]))}
 
 
 def _run_dlc(ctx: _Context) -> RunRecord:
@@ -301,7 +306,7 @@ def _run_dlc(ctx: _Context) -> RunRecord:
 def _run_combined(ctx: _Context) -> RunRecord:
     """The paper's combined ride-and-handling scenario: an irregular road with a disturbance (a heightfield
     from lumped.roads), a gap, an ISO 3888-1 double lane change, then a stop and a standstill hold.
-    shorten scales the standstill hold (>= half of it) and the length of a "rough" preset road (>= 100 m);
+    shorten scales the standstill hold (>= 2.5 s) and the length of a "rough" preset road (>= 100 m);
     a road given part by part is kept as it is. ``seed`` replaces every seed in the road table."""
     from lumped.roads import road_from_dict
 
@@ -327,7 +332,7 @@ def _run_combined(ctx: _Context) -> RunRecord:
     hf = road_heightfield(road, x_road - 4.0, x_road + road.length + 4.0, -half, half, ctx.track,
                           dx=sim_cfg["road_dx_m"], dy=sim_cfg["road_dy_m"], s0=x_road)
     ctx.start(path.as_array(), course.cones).new_segment(m.name, 0.0)
-    hold = st["standstill_s"] * max(ctx.shorten, 0.5)
+    hold = max(STANDSTILL_SETTLE + 1.0, st["standstill_s"] * ctx.shorten)
     res = _course_run(ctx, course, path, v0, False, x_stop, Ground(hf, rd["friction"]),
                       stop=(x_brake, st["deceleration_mps2"], hold))
     t, sig = ctx.collected("roll", "roll_rate", "ay", "Fz", "speed", "ax", "x")

@@ -8,7 +8,7 @@ One step (``VanSim.advance``), following the measured recipe of the engine notes
 2. one ``rayTestBatch`` straight down from each wheel (several rays per wheel on a heightfield);
 3. suspension forces from the *same* characteristic objects the lumped models use (``SuspensionLeg`` of
    the suspension set, the vehicle's ``AntiRollBar`` objects), sent as joint forces in one
-   ``setJointMotorControlArray(TORQUE_CONTROL)`` call together with the wheel drive/brake torques
+   ``setJointMotorControlArray(TORQUE_CONTROL)`` call together with the wheels' drive torques
    (TORQUE_CONTROL lasts one step only, so it is re-sent every step);
 4. tyre forces (:mod:`fullcar_bullet.tyre`) applied with ``applyExternalForce`` at the contact point on the
    wheel link, which also gives the wheel its -Fx r spin reaction;
@@ -61,9 +61,6 @@ AIR_DENSITY = 1.225  # kg/m^3, ISO 2533 standard atmosphere at sea level
 # Steering motors: pybullet VELOCITY_CONTROL at the rate that reaches the target angle at the end of each
 # control block; the torque limit [N m] is far above what the tyres (no aligning torque) need.
 STEER_MOTOR_FORCE = 5000.0
-# Wheel speed [rad/s] below which brake and rolling-resistance torques fade linearly to zero, so that they
-# do not chatter around omega = 0 (a regularised sign function; ~0.3 m/s).
-TORQUE_FADE_SPIN = 1.0
 # Ray length below the wheel centre beyond the unloaded radius [m].
 RAY_MARGIN = 0.15
 
@@ -321,10 +318,12 @@ class VanSim:
         driven = (0, 1) if v.driveline.driven_axle == "front" else (2, 3)
         return SimpleNamespace(
             state_j=self.susp_j + self.spin_j, torque_j=self.torque_j, wheel_l=self.wheel_l,
+            motor_j=self.steer_j + self.spin_j,
             front=front_strut_forces(self.front_leg, self.front_arb, geo.front),
             rear=rear_axle_forces(self.rear_leg, self.rear_arb, rg),
             r0=v.tyre.unloaded_radius,
-            tyre_params=pack_tyre(v, self.dt, self.ground.friction, TORQUE_FADE_SPIN),
+            tyre_params=pack_tyre(v, self.dt, self.ground.friction),
+            rr_moment=v.tyre.magic_formula.qsy1 * v.tyre.unloaded_radius,
             brake_share=[0.5 * fb * rr[0], 0.5 * fb * rr[1], 0.5 * (1.0 - fb) * rr[2], 0.5 * (1.0 - fb) * rr[3]],
             drive_share=[0.5 * rr[i] if i in driven else 0.0 for i in range(4)],
             offsets=self.ray_offsets, n_rays=self.rays_per_wheel, ray_length=self.ray_length)
@@ -367,23 +366,25 @@ class VanSim:
         """
         cid, body = self.cid, self.body
         dt = self.dt
-        # steering: ramp from the present angles to the targets over this block
+        c = self._const
+        # velocity motors, one call per block: the steering ramps from the present angles to the targets over
+        # this block; the wheels' brakes and rolling resistance are friction torques (a velocity motor held at
+        # zero speed with the torque as its limit, solved implicitly by Bullet: no chatter at standstill)
         now = pb.getJointStates(body, self.steer_j, physicsClientId=cid)
         rate = [(b - a[0]) / (n * dt) for a, b in zip(now, self.steer_to)]
-        pb.setJointMotorControlArray(body, self.steer_j, pb.VELOCITY_CONTROL, targetVelocities=rate,
-                                     forces=[STEER_MOTOR_FORCE] * 2, physicsClientId=cid)
+        friction = [f * self.brake_force + c.rr_moment * fz for f, fz in zip(c.brake_share, self.last_Fz)]
+        pb.setJointMotorControlArray(body, c.motor_j, pb.VELOCITY_CONTROL, targetVelocities=rate + [0.0] * 4,
+                                     forces=[STEER_MOTOR_FORCE] * 2 + friction, physicsClientId=cid)
         # --- bind everything the loop touches to locals (engine notes 3.3) ---------------------------
         get_joints, get_links, rays = pb.getJointStates, pb.getLinkStates, pb.rayTestBatch
         set_motors, apply_force, step = pb.setJointMotorControlArray, pb.applyExternalForce, pb.stepSimulation
         TORQUE, WORLD = pb.TORQUE_CONTROL, pb.WORLD_FRAME
         sqrt = math.sqrt
-        c = self._const
         state_j, torque_j, wheel_l = c.state_j, c.torque_j, c.wheel_l
         front, rear = c.front, c.rear
         r0, wheel, tp = c.r0, wheel_force, c.tyre_params
         offsets, n_rays, L = c.offsets, c.n_rays, c.ray_length
-        # drive (equal torques on the driven wheels) and brake torques (against the spin, below)
-        brake_t = [f * self.brake_force for f in c.brake_share]
+        # drive: equal torques on the driven wheels (open differential)
         drive_t = [f * self.drive_force for f in c.drive_share]
         gv = ground_velocity or (0.0, 0.0, 0.0, 0.0)
         ux, uy = self.ux, self.uy
@@ -392,7 +393,6 @@ class VanSim:
         Fxs = [0.0] * 4
         Fys = [0.0] * 4
         clear = [0.0] * 4
-        tq = [0.0] * 4
         sum_fx = sum_fy = 0.0
         tfl = tfr = tl = tr = 0.0
         for _ in range(n):
@@ -444,9 +444,9 @@ class VanSim:
                         nx, ny, nz = nx * s, ny * s, nz * s
                 if not contact:
                     hz, nx, ny, nz = pz - L, 0.0, 0.0, 1.0
-                gx, gy, gz, fz, Fxs[i], Fys[i], ux[i], uy[i], tq[i], clear[i] = wheel(
+                gx, gy, gz, fz, Fxs[i], Fys[i], ux[i], uy[i], clear[i] = wheel(
                     tp, 1.0 if contact else 0.0, px, py, pz, qx, qy, qz, qw, vx, vy, vz, wx, wy, wz, js[4 + i][1],
-                    hz, nx, ny, nz, gv[i], ux[i], uy[i], drive_t[i], brake_t[i])
+                    hz, nx, ny, nz, gv[i], ux[i], uy[i])
                 Fz[i] = fz
                 if fz > 0.0:
                     sum_fx += gx
@@ -454,8 +454,7 @@ class VanSim:
                     apply_force(body, wheel_l[i], (gx, gy, gz), (px, py, hz), WORLD, physicsClientId=cid)
                 elif not contact:
                     clear[i] = L - r0
-            set_motors(body, torque_j, TORQUE, forces=[q_fl, q_fr, q_heave, q_roll, tq[0], tq[1], tq[2], tq[3]],
-                       physicsClientId=cid)
+            set_motors(body, torque_j, TORQUE, forces=[q_fl, q_fr, q_heave, q_roll, *drive_t], physicsClientId=cid)
             apply_force(body, -1, aero_f, aero_p, WORLD, physicsClientId=cid)
             step(physicsClientId=cid)
         self.steps += n

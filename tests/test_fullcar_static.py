@@ -42,9 +42,16 @@ def test_van_at_rest_stays_at_static_ride_height(vehicle):
     assert loads[0] == pytest.approx(loads[1], rel=1e-9)
 
 
-def test_softer_springs_start_at_their_own_ride_height(vehicle):
-    soft = SuspensionSet("soft", front=AxleSetting(spring_scale=(0.8, 0.8)), rear=AxleSetting(spring_scale=(0.8, 0.8)))
+@pytest.mark.parametrize("ride_height", ["preserved", "free_length"])
+def test_scaled_springs_start_at_their_own_ride_height(vehicle, ride_height):
+    """Softer springs: with the free length re-chosen ("preserved") the van stays at the design ride height;
+    with the literal eq. 25 sag ("free_length") it sits lower -- and starts there, in equilibrium."""
+    axle = AxleSetting(spring_scale=(0.8, 0.8), ride_height=ride_height)
+    soft = SuspensionSet("soft", front=axle, rear=axle)
     z0, zs, loads, _ = _rest(vehicle, soft, seconds=2.0)
-    assert z0 < vehicle.mass.sprung_cg_height - 0.01  # lower than the design ride height
-    assert np.max(np.abs(zs - z0)) < 1e-3  # ... and already in equilibrium there
+    if ride_height == "preserved":
+        assert z0 == pytest.approx(vehicle.mass.sprung_cg_height, abs=1e-9)
+    else:
+        assert z0 < vehicle.mass.sprung_cg_height - 0.01
+    assert np.max(np.abs(zs - z0)) < 1e-3  # already in equilibrium there
     assert (loads[0] + loads[1]) / GRAVITY == pytest.approx(vehicle.mass.front_axle_load, rel=0.01)

@@ -12,7 +12,7 @@ import numpy as np
 import pytest
 
 from fullcar_bullet.kernels import magic_formula, pack_tyre, wheel_force
-from fullcar_bullet.sim import TORQUE_FADE_SPIN, VanSim
+from fullcar_bullet.sim import VanSim
 from fullcar_bullet.tyre import MagicFormulaTyre
 from lumped.suspension_set import SuspensionSet
 
@@ -24,7 +24,7 @@ def tyre(vehicle):
 
 @pytest.fixture(scope="module")
 def params(vehicle):
-    return pack_tyre(vehicle, 1e-3, 1.0, TORQUE_FADE_SPIN)
+    return pack_tyre(vehicle, 1e-3, 1.0)
 
 
 def test_kernel_equals_python_closure_and_its_own_source(tyre, params):
@@ -39,7 +39,7 @@ def test_kernel_equals_python_closure_and_its_own_source(tyre, params):
         assert got == pytest.approx(ref, rel=1e-12, abs=1e-9)
         assert magic_formula.py_func(params, fz, kappa, ta) == pytest.approx(ref, rel=1e-12, abs=1e-9)
     args = (1.0, 1.2, 0.75, 0.31, 0.0, 0.0, 0.1, 0.995, 21.9, 0.4, -0.05, 0.02, -0.01, 0.17, 67.0, 0.0, 0.0,
-            0.0, 1.0, 0.0, 0.001, -0.002, 30.0, 0.0)
+            0.0, 1.0, 0.0, 0.001, -0.002)
     assert wheel_force(params, *args) == pytest.approx(wheel_force.py_func(params, *args), rel=1e-12, abs=1e-12)
 
 
@@ -93,38 +93,43 @@ def test_relaxation_lags_with_the_relaxation_length(vehicle, tyre):
     fz, v = 4400.0, 20.0
     sigma = tyre.relaxation_lengths(fz)[1]
     dt = 1e-5  # fine steps: the implicit update's own lag (about dt V / 2) stays below 0.1 % of sigma
-    params = pack_tyre(vehicle, dt, 1.0, TORQUE_FADE_SPIN)
+    params = pack_tyre(vehicle, dt, 1.0)
     uy = 0.0
     vy = v * math.tan(0.01)
     x_sigma = None
     for k in range(1, 20000):
-        *_, uy, _, _ = wheel_force(params, 1.0, 0.0, 0.0, 0.3, 0.0, 0.0, 0.0, 1.0, v, vy, 0.0, 0.0, 0.0, 0.0,
-                                   v / 0.318, 0.3 - 0.3238 + fz / 240000.0, 0.0, 0.0, 1.0, 0.0, 0.0, uy, 0.0,
-                                   0.0)[6:]
+        r0, kt = vehicle.tyre.unloaded_radius, vehicle.tyre.vertical_stiffness
+        uy = wheel_force(params, 1.0, 0.0, 0.0, 0.3, 0.0, 0.0, 0.0, 1.0, v, vy, 0.0, 0.0, 0.0, 0.0, v / r0,
+                         0.3 - r0 + fz / kt, 0.0, 0.0, 1.0, 0.0, 0.0, uy)[7]
         if x_sigma is None and uy / sigma >= (1.0 - math.exp(-1.0)) * math.tan(0.01):
             x_sigma = k * dt * v
     assert x_sigma == pytest.approx(sigma, rel=0.01)
 
 
 def test_van_rolls_to_a_stop_without_chatter(vehicle):
-    """Released at 3 m/s with the brakes on, the van stops and stays still: no wheel-speed chatter."""
+    """Released at 3 m/s with the brakes on, the van stops within about 1 s, rocks back on its suspension
+    (a smooth, decaying pitch rebound held by the tyres' carcass springs) and then stands still: wheel
+    speeds exactly zero, no step-to-step force chatter, no creep."""
+    import pybullet as pb
+
     sim = VanSim(vehicle, SuspensionSet(), 1e-3, speed=3.0)
     try:
-        speeds, spins = [], []
-        for _ in range(300):
+        speeds, spins, fx, xs = [], [], [], []
+        for _ in range(400):
             sim.set_controls(0.0, 0.0, 0.0, 0.3 * vehicle.mass.total * 9.81)
             sim.advance(10)
             m = sim.measure()
             speeds.append(m.speed)
-            import pybullet as pb
-
+            xs.append(m.position[0])
+            fx.append(m.Fx)
             spins.append([s[1] for s in pb.getJointStates(sim.body, sim.spin_j, physicsClientId=sim.cid)])
-        speeds = np.array(speeds)
-        spins = np.array(spins)
+        speeds, spins, fx, xs = (np.array(a) for a in (speeds, spins, fx, xs))
         stopped = int(np.argmax(speeds < 0.02))
-        assert 0 < stopped < 150  # about 1 s at 0.3 g
-        after = slice(stopped + 50, None)
-        assert np.max(speeds[after]) < 0.02
-        assert np.max(np.abs(np.diff(spins[after], axis=0))) < 0.05  # rad/s between 10 ms samples
+        assert 50 < stopped < 150  # about 1 s at 0.3 g
+        held = slice(stopped + 150, None)  # 1.5 s later
+        assert np.max(speeds[held]) < 0.01
+        assert np.max(np.abs(spins[held])) < 1e-3
+        assert np.max(np.abs(np.diff(fx[held], axis=0))) < 20.0  # N between 10 ms samples: no chatter
+        assert np.ptp(xs[stopped:]) < 0.05  # m
     finally:
         sim.close()

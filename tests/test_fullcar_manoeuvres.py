@@ -1,0 +1,198 @@
+"""Manoeuvre files, the fishhook, the combined scenario and the road heightfield (issue 5 items 4, 6, 7;
+bad input)."""
+
+import math
+import tomllib
+
+import numpy as np
+import pybullet as pb
+import pytest
+
+from fullcar_bullet import list_manoeuvres, load_manoeuvre, run_manoeuvre
+from fullcar_bullet.manoeuvres import _data_dir
+from fullcar_bullet.sim import VanSim
+from fullcar_bullet.world import add_heightfield, connect, disconnect, road_heightfield
+from lumped.errors import DataFileError, SimulationError
+from lumped.roads import road_from_dict
+from lumped.suspension_set import SuspensionSet
+
+SHIPPED = {"iso3888_1_dlc", "iso3888_2", "fishhook", "combined", "steady_state_circle"}
+
+
+def _shipped(name):
+    return tomllib.loads((_data_dir() / f"{name}.toml").read_text())
+
+
+def test_shipped_manoeuvres_load_and_state_their_interpretations():
+    assert set(list_manoeuvres()) == SHIPPED
+    for name in SHIPPED:
+        m = load_manoeuvre(name)
+        assert m.name == name and len(m.interpretations) >= 2
+        assert load_manoeuvre(_data_dir() / f"{name}.toml").tables == m.tables
+
+
+@pytest.mark.parametrize("edit, message", [
+    (lambda d: d["course"].update(lane_width=3.0), r"\[course\] unknown key\(s\) lane_width"),
+    (lambda d: d.update(colour="red"), "unknown key"),
+    (lambda d: d["speed"].pop("entry_kmh"), r"\[speed.entry_kmh\] missing key"),
+    (lambda d: d["speed"].update(entry_kmh=-5.0), "outside the allowed range"),
+    (lambda d: d["speed"].update(mode="fast"), "must be one of hold, coast"),
+    (lambda d: d["course"].update(layout="iso3888_3"), "must be one of"),
+    (lambda d: d.update(type="slalom"), r"\[type\] must be one of"),
+    (lambda d: d["simulation"].update(rays_per_wheel=2.5), "must be an integer"),
+])
+def test_bad_manoeuvre_files_name_the_key_and_file(tmp_path, edit, message):
+    data = _shipped("iso3888_1_dlc")
+    edit(data)
+    path = tmp_path / "bad.toml"
+    lines = []
+    # write back as TOML (flat tables only in this file)
+    for k, v in data.items():
+        if not isinstance(v, dict):
+            lines.append(f"{k} = {_toml(v)}")
+    for k, v in data.items():
+        if isinstance(v, dict):
+            lines.append(f"[{k}]")
+            lines += [f"{kk} = {_toml(vv)}" for kk, vv in v.items()]
+    path.write_text("\n".join(lines) + "\n")
+    with pytest.raises(DataFileError, match=message) as err:
+        load_manoeuvre(path)
+    assert str(path) in str(err.value)
+    with pytest.raises(DataFileError, match=message):
+        run_manoeuvre(path, SuspensionSet())
+
+
+def _toml(v):
+    if isinstance(v, str):
+        return '"' + v + '"'
+    if isinstance(v, bool):
+        return "true" if v else "false"
+    if isinstance(v, list):
+        return "[" + ", ".join(_toml(x) for x in v) + "]"
+    return repr(v)
+
+
+def test_other_bad_inputs():
+    with pytest.raises(DataFileError, match="unknown manoeuvre"):
+        load_manoeuvre("moose_test")
+    with pytest.raises(DataFileError, match="not found"):
+        load_manoeuvre("/nonexistent/file.toml")
+    data = _shipped("fishhook")
+    data["sis"]["target_ay_g"] = 0.5
+    with pytest.raises(DataFileError, match="fit_ay_min_g < target_ay_g"):
+        load_manoeuvre(data)
+    data = _shipped("combined")
+    data["road"]["parts"][1]["bump_hieght"] = 0.04
+    with pytest.raises(DataFileError, match="bump_hieght"):
+        load_manoeuvre(data)
+    with pytest.raises(ValueError, match="shorten"):
+        run_manoeuvre("iso3888_1_dlc", SuspensionSet(), shorten=1.5)
+    with pytest.raises(ValueError, match="multiple"):
+        run_manoeuvre("iso3888_1_dlc", SuspensionSet(), dt=3e-3)
+
+
+def test_a_failed_run_ends_the_recording_then_raises(vehicle, monkeypatch):
+    calls = []
+
+    class Rec:
+        def begin(self, header):
+            calls.append(("begin", header.manoeuvre))
+
+        def append(self, block):
+            calls.append(("append", block.t.size))
+
+        def end(self, record):
+            calls.append(("end", record))
+
+    original = VanSim.measure
+    count = [0]
+
+    def failing(self):
+        count[0] += 1
+        if count[0] == 120:
+            raise SimulationError("injected failure at sample 120")
+        return original(self)
+
+    monkeypatch.setattr(VanSim, "measure", failing)
+    with pytest.raises(SimulationError, match="injected"):
+        run_manoeuvre("iso3888_1_dlc", SuspensionSet(), vehicle=vehicle, dt=2e-3, recorder=Rec(), shorten=0.3)
+    assert calls[0][0] == "begin" and calls[-1][0] == "end"
+    record = calls[-1][1]
+    assert record.summary["completed"] is False and "injected" in record.summary["error"]
+    assert record.t.size == 119  # everything sampled before the failure is kept
+
+
+def test_fishhook_finds_the_sis_angle_and_reports_wheel_lift(vehicle):
+    r = run_manoeuvre("fishhook", SuspensionSet(), vehicle=vehicle, dt=2e-3, shorten=0.3)
+    s = r.summary
+    assert s["completed"] and s["runs"] == 4  # 2 speeds x 2 sequences
+    # the 0.3 g handwheel angle lies between the kinematic angle l/R ratio and a few times it
+    speed = 50 * 0.44704
+    ay = 0.3 * 9.81
+    kinematic = vehicle.geometry.wheelbase * ay / speed ** 2 * vehicle.steering.ratio
+    assert kinematic < s["handwheel_at_target_ay"] < 2.0 * kinematic
+    assert s["fishhook_handwheel_amplitude"] == pytest.approx(6.5 * s["handwheel_at_target_ay"])
+    labels = [e["label"] for e in r.events if e["kind"] == "segment"]
+    assert labels[0] == "SIS left" and "fishhook right_left 50 mph" in labels
+    counter = [e for e in r.events if e["kind"] == "countersteer"]
+    assert len(counter) == 4 and all(abs(e["roll_rate"]) <= math.radians(1.5) for e in counter)
+    results = [e for e in r.events if e["kind"] == "fishhook_result"]
+    # left-right and right-left are mirror images of each other on the symmetric model
+    assert results[0]["max_roll"] == pytest.approx(results[2]["max_roll"], rel=1e-6)
+    assert np.all(np.diff(r.t) > 0.0)  # segments follow each other in time
+    assert s["passed"] == (not s["tip_up"])
+
+
+def test_fishhook_detects_two_wheel_lift_on_a_top_heavy_van(tmp_path):
+    import shutil
+    from pathlib import Path
+
+    from lumped.vehicle import load_vehicle
+
+    dst = tmp_path / "data"
+    shutil.copytree(Path(__file__).resolve().parents[1] / "lumped" / "data", dst)
+    path = dst / "transit_connect.toml"
+    path.write_text(path.read_text().replace("sprung_cg_height = { value = 0.700,",
+                                             "sprung_cg_height = { value = 1.10,"))
+    r = run_manoeuvre("fishhook", SuspensionSet(), vehicle=load_vehicle(path), dt=2e-3, shorten=0.3)
+    assert r.summary["tip_up"] and not r.summary["passed"]
+    assert r.summary["two_wheel_lift_max"] >= 2 * 0.0254
+    assert any(e["kind"] == "two_wheel_lift" for e in r.events)
+    assert r.summary["runs"] == 2  # each sequence stops at its first speed
+
+
+def test_combined_scenario_rides_the_road_changes_lane_and_stops(vehicle):
+    r = run_manoeuvre("combined", SuspensionSet(), vehicle=vehicle, dt=2e-3, shorten=0.5)
+    s = r.summary
+    assert s["completed"] and s["stopped"] and s["termination"] == "course completed"
+    assert s["standstill_max_speed"] < 0.02 and s["standstill_ax_std"] < 0.1  # no chatter at standstill
+    assert s["standstill_creep"] < 0.05
+    assert s["rms_roll_road"] > 0.0 and s["peak_roll_dlc"] > s["peak_roll_road"]
+    assert s["min_Fz_dlc"] > 0.0
+    # the road is the lumped road: the wheels feel the bump (the largest load peak on the road section)
+    xs = r["x"]
+    on_road = (xs > 20.0) & (xs < 170.0)
+    assert np.max(r["Fz"][on_road]) > 1.4 * vehicle.mass.front_axle_load * 9.81 / 2
+    again = run_manoeuvre("combined", SuspensionSet(), vehicle=vehicle, dt=2e-3, shorten=0.5, seed=7)
+    assert again.summary["rms_roll_road"] != s["rms_roll_road"]  # the seed replaces the road's
+
+
+def test_heightfield_is_the_lumped_road_under_both_tracks(vehicle):
+    road = road_from_dict({"type": "iso8608", "road_class": "D", "length": 60.0, "seed": 3},
+                          context={"track_width": 1.5})
+    spec = road_heightfield(road, 10.0, 70.0, -3.0, 3.0, 1.5, dx=0.05, dy=0.25, s0=10.0)
+    cid = connect(1e-3)
+    try:
+        add_heightfield(cid, spec)
+        rng = np.random.default_rng(1)
+        xs = rng.uniform(12.0, 68.0, 200)
+        for track, y in (("left", 0.75), ("right", -0.75)):
+            hits = pb.rayTestBatch([(x, y, 2.0) for x in xs], [(x, y, -2.0) for x in xs], physicsClientId=cid)
+            z = np.array([h[3][2] for h in hits])
+            expected = road.height(xs - 10.0, track)
+            assert np.max(np.abs(z - expected)) < 4e-3  # triangulated between 5 cm grid points
+        mid = pb.rayTestBatch([(x, 0.0, 2.0) for x in xs], [(x, 0.0, -2.0) for x in xs], physicsClientId=cid)
+        between = 0.5 * (road.height(xs - 10.0, "left") + road.height(xs - 10.0, "right"))
+        assert np.max(np.abs(np.array([h[3][2] for h in mid]) - between)) < 4e-3
+    finally:
+        disconnect(cid)
