@@ -2,8 +2,9 @@
 
 :func:`wheel_force` does, for one wheel and one step, everything between the pybullet states and the force
 to apply: the wheel's frame on the ground, the contact-point velocity, the radial spring-damper load,
-the relaxation-length slip states and the combined-slip Magic Formula (the equations of
-:mod:`fullcar_bullet.tyre`). It is plain scalar
+the relaxation-length slip states, the combined-slip Magic Formula (the equations of
+:mod:`fullcar_bullet.tyre`) and the spin-joint torque (drive and rolling resistance; the brakes are
+friction motors, see :mod:`fullcar_bullet.sim`). It is plain scalar
 maths over floats -- the same code runs interpreted as ``wheel_force.py_func``, which is the reference
 ``tests/test_fullcar_tyre.py`` compares with, together with the independent Python closure
 :meth:`fullcar_bullet.tyre.MagicFormulaTyre.force_function`. It is compiled because in CPython it cost
@@ -27,13 +28,18 @@ _NAMES = ("r0", "kt", "ct", "dt", "lam", "fz0", "fz_floor", "ptx1", "ptx2", "ptx
           "pcx1", "pdx1", "pdx2", "pex1", "pex2", "pex3", "pex4", "pkx1", "pkx2", "pkx3",
           "pcy1", "pdy1", "pdy2", "pey1", "pey2", "ky_scale", "pky2",
           "rbx1", "rbx2", "rcx1", "rex1", "rex2", "rby1", "rby2", "rcy1", "rey1", "rey2",
-          "v_low", "c_low")
+          "v_low", "c_low", "rr_moment", "fade")
 P = {name: i for i, name in enumerate(_NAMES)}
+
+
+# Wheel speed [rad/s] below which the rolling-resistance torque fades linearly to zero (a regularised sign
+# function, ~0.3 m/s; with the small rolling-resistance torque the regularised loop is slow and stable).
+RR_FADE_SPIN = 1.0
 
 
 def pack_tyre(vehicle: Vehicle, dt: float, friction: float) -> np.ndarray:
     """The wheel kernel's parameters: tyre radius, radial rate and damping, step dt [s], road friction scale
-    and the Magic Formula data of the vehicle."""
+    and the Magic Formula data of the vehicle (rolling resistance moment QSY1 Fz R0)."""
     t, mf = vehicle.tyre, vehicle.tyre.magic_formula
     vals = dict(r0=t.unloaded_radius, kt=t.vertical_stiffness, ct=t.vertical_damping, dt=dt, lam=friction,
                 fz0=mf.fnomin, fz_floor=RELAXATION_LOAD_FLOOR * mf.fnomin, ptx1=mf.ptx1, ptx2=mf.ptx2,
@@ -42,7 +48,8 @@ def pack_tyre(vehicle: Vehicle, dt: float, friction: float) -> np.ndarray:
                 pkx3=mf.pkx3, pcy1=mf.pcy1, pdy1=mf.pdy1, pdy2=mf.pdy2, pey1=mf.pey1, pey2=mf.pey2,
                 ky_scale=abs(mf.pky1) * mf.fnomin, pky2=mf.pky2, rbx1=mf.rbx1, rbx2=mf.rbx2, rcx1=mf.rcx1,
                 rex1=mf.rex1, rex2=mf.rex2, rby1=mf.rby1, rby2=mf.rby2, rcy1=mf.rcy1, rey1=mf.rey1,
-                rey2=mf.rey2, v_low=mf.low_speed_threshold, c_low=mf.low_speed_damping)
+                rey2=mf.rey2, v_low=mf.low_speed_threshold, c_low=mf.low_speed_damping,
+                rr_moment=mf.qsy1 * t.unloaded_radius, fade=1.0 / RR_FADE_SPIN)
     return np.array([float(vals[n]) for n in _NAMES])
 
 
@@ -84,18 +91,18 @@ def magic_formula(p, fz, kappa, ta):
 
 @njit(cache=True)
 def wheel_force(p, contact, px, py, pz, qx, qy, qz, qw, vx, vy, vz, wx, wy, wz, omega, hz, nx, ny, nz,
-                ground_vz, ux, uy):
+                ground_vz, ux, uy, drive_torque):
     """One wheel, one step.
 
     Inputs: ``contact`` 1.0 if the ray(s) hit the road else 0.0; wheel centre (px, py, pz) [m], wheel
     orientation quaternion (qx, qy, qz, qw), wheel-centre velocity (vx, vy, vz) [m/s] and angular velocity
     (wx, wy, wz) [rad/s] in the world frame; spin speed ``omega`` [rad/s] relative to the hub; road height
     ``hz`` [m] under the wheel and road normal (nx, ny, nz); vertical road velocity ``ground_vz`` [m/s];
-    carcass deflections ``ux``, ``uy`` [m].
+    carcass deflections ``ux``, ``uy`` [m]; drive torque [N m].
 
     Returns (Gx, Gy, Gz) [N] the world-frame force to apply at (px, py, hz), Fz, Fx, Fy [N] in the wheel
-    frame, the new ux, uy [m] and the clearance of the lowest tyre point above the road [m] (negative:
-    deflection).
+    frame, the new ux, uy [m], the spin-joint torque [N m] (drive minus rolling resistance) and the
+    clearance of the lowest tyre point above the road [m] (negative: deflection).
     """
     r0, kt, ct, dt = p[0], p[1], p[2], p[3]
     # spin axis (wheel y axis) from the quaternion
@@ -149,5 +156,10 @@ def wheel_force(p, contact, px, py, pz, qx, qy, qz, qw, vx, vy, vz, wx, wy, wz, 
             w = (1.0 - avx / v_low) * p[40]
             fx += w * v_sx
             fy -= w * v_lat
+    sg = omega * p[42]
+    if sg > 1.0:
+        sg = 1.0
+    elif sg < -1.0:
+        sg = -1.0
     return (fx * fx_ + fy * lx_ + fz * nx, fx * fy_ + fy * ly_ + fz * ny, fx * fz_ + fy * lz_ + fz * nz,
-            fz, fx, fy, ux, uy, -defl if contact > 0.0 else r0)
+            fz, fx, fy, ux, uy, drive_torque - p[41] * fz * sg, -defl if contact > 0.0 else r0)

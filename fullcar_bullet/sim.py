@@ -8,8 +8,9 @@ One step (``VanSim.advance``), following the measured recipe of the engine notes
 2. one ``rayTestBatch`` straight down from each wheel (several rays per wheel on a heightfield);
 3. suspension forces from the *same* characteristic objects the lumped models use (``SuspensionLeg`` of
    the suspension set, the vehicle's ``AntiRollBar`` objects), sent as joint forces in one
-   ``setJointMotorControlArray(TORQUE_CONTROL)`` call together with the wheels' drive torques
-   (TORQUE_CONTROL lasts one step only, so it is re-sent every step);
+   ``setJointMotorControlArray(TORQUE_CONTROL)`` call together with the wheels' drive and
+   rolling-resistance torques (TORQUE_CONTROL lasts one step only, so it is re-sent every step); the
+   brakes are friction motors set once per control block;
 4. tyre forces (:mod:`fullcar_bullet.tyre`) applied with ``applyExternalForce`` at the contact point on the
    wheel link, which also gives the wheel its -Fx r spin reaction;
 5. the steering motors' targets (interpolated between the control updates) and ``stepSimulation``.
@@ -323,7 +324,6 @@ class VanSim:
             rear=rear_axle_forces(self.rear_leg, self.rear_arb, rg),
             r0=v.tyre.unloaded_radius,
             tyre_params=pack_tyre(v, self.dt, self.ground.friction),
-            rr_moment=v.tyre.magic_formula.qsy1 * v.tyre.unloaded_radius,
             brake_share=[0.5 * fb * rr[0], 0.5 * fb * rr[1], 0.5 * (1.0 - fb) * rr[2], 0.5 * (1.0 - fb) * rr[3]],
             drive_share=[0.5 * rr[i] if i in driven else 0.0 for i in range(4)],
             offsets=self.ray_offsets, n_rays=self.rays_per_wheel, ray_length=self.ray_length)
@@ -368,13 +368,14 @@ class VanSim:
         dt = self.dt
         c = self._const
         # velocity motors, one call per block: the steering ramps from the present angles to the targets over
-        # this block; the wheels' brakes and rolling resistance are friction torques (a velocity motor held at
-        # zero speed with the torque as its limit, solved implicitly by Bullet: no chatter at standstill)
+        # this block; the wheels' brakes are friction torques (a velocity motor held at zero speed with the
+        # brake torque as its limit, solved implicitly by Bullet: the wheels lock without chatter; a motor
+        # with zero torque costs nothing, an active one about 1 us per wheel and step)
         now = pb.getJointStates(body, self.steer_j, physicsClientId=cid)
         rate = [(b - a[0]) / (n * dt) for a, b in zip(now, self.steer_to)]
-        friction = [f * self.brake_force + c.rr_moment * fz for f, fz in zip(c.brake_share, self.last_Fz)]
+        brakes = [f * self.brake_force for f in c.brake_share]
         pb.setJointMotorControlArray(body, c.motor_j, pb.VELOCITY_CONTROL, targetVelocities=rate + [0.0] * 4,
-                                     forces=[STEER_MOTOR_FORCE] * 2 + friction, physicsClientId=cid)
+                                     forces=[STEER_MOTOR_FORCE] * 2 + brakes, physicsClientId=cid)
         # --- bind everything the loop touches to locals (engine notes 3.3) ---------------------------
         get_joints, get_links, rays = pb.getJointStates, pb.getLinkStates, pb.rayTestBatch
         set_motors, apply_force, step = pb.setJointMotorControlArray, pb.applyExternalForce, pb.stepSimulation
@@ -393,6 +394,7 @@ class VanSim:
         Fxs = [0.0] * 4
         Fys = [0.0] * 4
         clear = [0.0] * 4
+        tq = [0.0] * 4
         sum_fx = sum_fy = 0.0
         tfl = tfr = tl = tr = 0.0
         for _ in range(n):
@@ -444,9 +446,9 @@ class VanSim:
                         nx, ny, nz = nx * s, ny * s, nz * s
                 if not contact:
                     hz, nx, ny, nz = pz - L, 0.0, 0.0, 1.0
-                gx, gy, gz, fz, Fxs[i], Fys[i], ux[i], uy[i], clear[i] = wheel(
+                gx, gy, gz, fz, Fxs[i], Fys[i], ux[i], uy[i], tq[i], clear[i] = wheel(
                     tp, 1.0 if contact else 0.0, px, py, pz, qx, qy, qz, qw, vx, vy, vz, wx, wy, wz, js[4 + i][1],
-                    hz, nx, ny, nz, gv[i], ux[i], uy[i])
+                    hz, nx, ny, nz, gv[i], ux[i], uy[i], drive_t[i])
                 Fz[i] = fz
                 if fz > 0.0:
                     sum_fx += gx
@@ -454,7 +456,7 @@ class VanSim:
                     apply_force(body, wheel_l[i], (gx, gy, gz), (px, py, hz), WORLD, physicsClientId=cid)
                 elif not contact:
                     clear[i] = L - r0
-            set_motors(body, torque_j, TORQUE, forces=[q_fl, q_fr, q_heave, q_roll, *drive_t], physicsClientId=cid)
+            set_motors(body, torque_j, TORQUE, forces=[q_fl, q_fr, q_heave, q_roll, *tq], physicsClientId=cid)
             apply_force(body, -1, aero_f, aero_p, WORLD, physicsClientId=cid)
             step(physicsClientId=cid)
         self.steps += n

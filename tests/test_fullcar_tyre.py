@@ -39,7 +39,7 @@ def test_kernel_equals_python_closure_and_its_own_source(tyre, params):
         assert got == pytest.approx(ref, rel=1e-12, abs=1e-9)
         assert magic_formula.py_func(params, fz, kappa, ta) == pytest.approx(ref, rel=1e-12, abs=1e-9)
     args = (1.0, 1.2, 0.75, 0.31, 0.0, 0.0, 0.1, 0.995, 21.9, 0.4, -0.05, 0.02, -0.01, 0.17, 67.0, 0.0, 0.0,
-            0.0, 1.0, 0.0, 0.001, -0.002)
+            0.0, 1.0, 0.0, 0.001, -0.002, 30.0)
     assert wheel_force(params, *args) == pytest.approx(wheel_force.py_func(params, *args), rel=1e-12, abs=1e-12)
 
 
@@ -100,7 +100,7 @@ def test_relaxation_lags_with_the_relaxation_length(vehicle, tyre):
     for k in range(1, 20000):
         r0, kt = vehicle.tyre.unloaded_radius, vehicle.tyre.vertical_stiffness
         uy = wheel_force(params, 1.0, 0.0, 0.0, 0.3, 0.0, 0.0, 0.0, 1.0, v, vy, 0.0, 0.0, 0.0, 0.0, v / r0,
-                         0.3 - r0 + fz / kt, 0.0, 0.0, 1.0, 0.0, 0.0, uy)[7]
+                         0.3 - r0 + fz / kt, 0.0, 0.0, 1.0, 0.0, 0.0, uy, 0.0)[7]
         if x_sigma is None and uy / sigma >= (1.0 - math.exp(-1.0)) * math.tan(0.01):
             x_sigma = k * dt * v
     assert x_sigma == pytest.approx(sigma, rel=0.01)
