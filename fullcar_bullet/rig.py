@@ -242,3 +242,41 @@ def van_post_response(vehicle: Vehicle, suspension: SuspensionSet, frequencies, 
         finally:
             sim.close()
     return out
+
+
+def cross_fidelity_table(vehicle: Vehicle | None = None, suspension: SuspensionSet | None = None,
+                         frequencies=(0.5, 1.0, 1.5, 2.0, 3.0, 4.0, 5.0), amplitude: float = 0.005,
+                         dt: float = 1e-3) -> list[dict]:
+    """Body-roll and axle-roll gains [rad/m] of the lumped half car, the half-car rig and the full van on
+    four posts, one row per frequency [Hz] (the report behind tests/test_fullcar_cross_fidelity.py)."""
+    import dataclasses
+
+    from lumped import half_car as hc
+    from lumped.vehicle import load_vehicle
+
+    vehicle = vehicle or load_vehicle()
+    suspension = suspension or SuspensionSet()
+    p = dataclasses.replace(hc.HalfCarParams.from_vehicle(vehicle), leg=suspension.rear_leg(vehicle))
+    ss = hc.state_space(p)
+    rig = half_car_rig_response(vehicle, suspension, frequencies, amplitude, dt)
+    van = van_post_response(vehicle, suspension, frequencies, amplitude, dt)
+    rows = []
+    for f, r, w in zip(frequencies, rig, van):
+        row = {"frequency": f}
+        for k in ("phi_s", "phi_u"):
+            lumped = abs(ss.road_response([f], k, {"z_rL": 1.0, "z_rR": -1.0}, {"z_rL": "zd_rL", "z_rR": "zd_rR"})[0])
+            row[f"{k}_half_car"] = lumped
+            row[f"{k}_rig"] = abs(r.gains[k])
+            row[f"{k}_rig_error"] = abs(r.gains[k]) / lumped - 1.0
+            row[f"{k}_van"] = abs(w.gains[k])
+        rows.append(row)
+    return rows
+
+
+if __name__ == "__main__":  # python -m fullcar_bullet.rig: print the cross-fidelity table
+    print("f [Hz]  body roll [rad/m]: half car   rig (err)        van  | axle roll: half car   rig (err)     van")
+    for row in cross_fidelity_table():
+        print(f"{row['frequency']:5.1f}  {row['phi_s_half_car']:18.3f} {row['phi_s_rig']:6.3f} "
+              f"({100 * row['phi_s_rig_error']:+5.1f} %) {row['phi_s_van']:7.3f}  | "
+              f"{row['phi_u_half_car']:17.3f} {row['phi_u_rig']:6.3f} ({100 * row['phi_u_rig_error']:+5.1f} %) "
+              f"{row['phi_u_van']:6.3f}")

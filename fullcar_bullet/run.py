@@ -381,6 +381,9 @@ def tyre_lateral_limit(vehicle: Vehicle, friction: float = 1.0) -> float:
 
 
 def _run_circle(ctx: _Context) -> RunRecord:
+    """ISO 4138 constant radius: speed steps on the circle, steady-state averages, gradient fits (see
+    steady_state_circle.toml for the interpretations). shorten keeps at least 4 of the steps in the fitted
+    range (spread over it) and scales the settling (>= 2 s) and averaging (>= 1 s) times."""
     m = ctx.m
     c = m["circle"]
     v = ctx.vehicle
@@ -617,6 +620,11 @@ def _run_fishhook_once(ctx: _Context, speed: float, first: float, amplitude: flo
 
 
 def _run_fishhook(ctx: _Context) -> RunRecord:
+    """NHTSA fishhook: SIS characterisation, then the fishhook at each entry speed and in both sequences
+    (fishhook.toml states the interpretations). The segments follow each other in the record's time axis;
+    "segment" events mark their starts. shorten keeps one SIS direction (the model is symmetric), the
+    lowest and highest entry speeds (or round(n x shorten) spread between them) and scales run-ins, the
+    hold and the return (>= 0.5 s; run-ins >= 1 s)."""
     m = ctx.m
     s, f = m["sis"], m["fishhook"]
     ctx.start()
