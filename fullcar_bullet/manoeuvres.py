@@ -65,7 +65,7 @@ class F:
 
 
 _DRIVER = {
-    "preview_time_s": F("float", 0.05, 3.0, 0.6),
+    "preview_time_s": F("float", 0.05, 3.0, 0.7),
     "min_preview_m": F("float", 1.0, 50.0, 6.0),
     "feedforward_time_s": F("float", 0.0, 1.0, 0.25),
 }
