@@ -1,0 +1,176 @@
+"""``suspopt run``: a shortened default job writes every output, is reproducible, survives Ctrl-C, and
+rejects a bad configuration before any work."""
+
+import json
+import re
+import signal
+import subprocess
+import sys
+import time
+from html.parser import HTMLParser
+from importlib import resources
+
+import jsonschema
+import pytest
+
+from lumped.errors import DataFileError
+from pipeline.cli import main
+from pipeline.config import load_config
+from pipeline.run import run_pipeline
+
+QUICK = """
+schema = "suspopt.run/1"
+[optimisation]
+cases = ["qc_linear_random", "qc_nonlinear_damper", "hc_linear", "hc_nonlinear", "hc_roll"]
+landscape = true
+landscape_n = 5
+duration_scale = 0.3
+[verification]
+manoeuvres = ["iso3888_1_dlc"]
+shorten = 0.25
+workers = 2
+[[verification.sets]]
+name = "initial"
+front = { spring = "linear", damper = "nonlinear" }
+rear = { spring = "nonlinear", damper = "nonlinear" }
+[[verification.sets]]
+name = "linear optimum"
+front_case = "qc_linear_random"
+rear_case = "hc_linear"
+[[verification.sets]]
+name = "nonlinear optimum"
+front_case = "qc_nonlinear_damper"
+rear_case = "hc_roll"
+"""
+
+
+def _write(tmp_path, text, name="run.toml"):
+    p = tmp_path / name
+    p.write_text(text)
+    return p
+
+
+@pytest.fixture(scope="module")
+def quick_run(tmp_path_factory):
+    d = tmp_path_factory.mktemp("run")
+    cfg = _write(d, QUICK)
+    doc = run_pipeline(cfg, d / "out", progress=False)
+    return d / "out", doc, cfg
+
+
+class _Refs(HTMLParser):
+    def __init__(self):
+        super().__init__()
+        self.refs = []
+
+    def handle_starttag(self, tag, attrs):
+        for k, v in attrs:
+            if k in ("href", "src") and v is not None:
+                self.refs.append(v)
+
+
+def test_quick_run_writes_every_output(quick_run):
+    out, doc, _ = quick_run
+    assert doc["status"] == "complete" and doc["missing"] == []
+    schema = json.loads((resources.files("pipeline") / "data" / "summary.schema.json").read_text())
+    on_disk = json.loads((out / "summary.json").read_text())
+    jsonschema.validate(on_disk, schema)
+    assert set(on_disk["cases"]) == {"qc_linear_random", "qc_nonlinear_damper", "hc_linear", "hc_nonlinear", "hc_roll"}
+    assert set(on_disk["verification"]["iso3888_1_dlc"]) == {"initial", "linear optimum", "nonlinear optimum"}
+    for rel in on_disk["outputs"]["figures"] + on_disk["outputs"]["rrd"] + on_disk["outputs"]["mcap"]:
+        assert (out / rel).is_file() and (out / rel).stat().st_size > 0, rel
+    assert any(f.startswith("verification/") for f in on_disk["outputs"]["figures"])
+    assert any(f.endswith(".png") for f in on_disk["outputs"]["figures"])
+    for c in on_disk["cases"].values():
+        json.loads((out / c["result_file"]).read_text())
+    # the report references only files that exist (figures are embedded)
+    parser = _Refs()
+    parser.feed((out / "report.html").read_text())
+    assert parser.refs, "the report links to its files"
+    for ref in parser.refs:
+        if ref.startswith("data:"):
+            continue
+        assert (out / ref).exists(), ref
+    assert sum(r.startswith("data:image/png") for r in parser.refs) >= 5
+
+
+def test_rerun_gives_identical_numbers(quick_run, tmp_path):
+    out, doc, cfg = quick_run
+    doc2 = run_pipeline(cfg, tmp_path / "again", progress=False)
+
+    def numbers(d):
+        d = json.loads(json.dumps(d))
+        for c in d["cases"].values():
+            c.pop("wall_time_s", None)
+        for runs in d["verification"].values():
+            for r in runs.values():
+                r.pop("wall_time_s", None)
+                r.pop("mcap", None)
+        return {k: d[k] for k in ("cases", "sets", "verification", "comparison", "findings")}
+
+    assert numbers(doc2) == numbers(doc)
+
+
+def test_interrupted_run_leaves_readable_outputs(tmp_path):
+    cfg = _write(tmp_path, QUICK.replace('landscape_n = 5', 'landscape_n = 30').replace("duration_scale = 0.3",
+                                                                                        "duration_scale = 0.6"))
+    out = tmp_path / "out"
+    proc = subprocess.Popen([sys.executable, "-m", "pipeline.cli", "run", str(cfg), "--out", str(out), "--quiet"],
+                            stdout=subprocess.PIPE, stderr=subprocess.PIPE, text=True)
+    summary = out / "summary.json"
+    deadline = time.time() + 120
+    while time.time() < deadline:  # wait until the first case is in the summary
+        if summary.exists():
+            try:
+                if json.loads(summary.read_text())["cases"]:
+                    break
+            except (json.JSONDecodeError, KeyError):
+                pass
+        if proc.poll() is not None:
+            pytest.fail(f"the run ended before it could be interrupted: {proc.stderr.read()}")
+        time.sleep(0.05)
+    proc.send_signal(signal.SIGINT)
+    _, err = proc.communicate(timeout=120)
+    assert proc.returncode == 130, err
+    assert "interrupted" in err
+    doc = json.loads(summary.read_text())
+    assert doc["status"] == "interrupted" and doc["missing"], doc
+    assert "report.html" in doc["missing"]
+    for c in doc["cases"].values():  # what was written is complete and readable
+        json.loads((out / c["result_file"]).read_text())
+    assert not list(out.rglob("*.part"))
+
+
+@pytest.mark.parametrize("edit, message", [
+    (lambda s: s.replace("[optimisation]", "[optimisation]\ncolour = 1"), r"\[optimisation\] unknown key.*colour"),
+    (lambda s: s.replace("landscape_n = 5", 'landscape_n = "five"'), r"optimisation.landscape_n\] must be an integer"),
+    (lambda s: s.replace("shorten = 0.25", "shorten = 3.0"), r"verification.shorten\] must be in"),
+    (lambda s: s.replace('manoeuvres = ["iso3888_1_dlc"]', 'manoeuvres = ["moose"]'), "unknown manoeuvre 'moose'"),
+    (lambda s: 'vehicle = "nowhere.toml"\n' + s.replace('schema = "suspopt.run/1"', ""), "vehicle file not found"),
+    (lambda s: s.replace('rear_case = "hc_linear"', 'rear_case = "qc_linear_random"'), "needs a half-car case"),
+    (lambda s: s.replace('cases = ["qc_linear_random", ', 'cases = ["qc_nope", '), "unknown case 'qc_nope'"),
+])
+def test_bad_config_stops_before_any_work(tmp_path, edit, message, capsys):
+    text = edit(QUICK)
+    if not text.lstrip().startswith("schema"):
+        text = 'schema = "suspopt.run/1"\n' + text
+    cfg = _write(tmp_path, text)
+    with pytest.raises(DataFileError, match=message):
+        load_config(cfg)
+    out = tmp_path / "out"
+    assert main(["run", str(cfg), "--out", str(out), "--quiet"]) == 2
+    assert not out.exists()
+    err = capsys.readouterr().err
+    assert err.startswith("suspopt: error:") and "Traceback" not in err
+
+
+def test_missing_config_file(tmp_path, capsys):
+    assert main(["run", str(tmp_path / "none.toml"), "--out", str(tmp_path / "o")]) == 2
+    assert "configuration file not found" in capsys.readouterr().err
+
+
+def test_default_config_is_the_paper_study():
+    c = load_config()
+    assert len(c.cases) == 6 and c.manoeuvres == ("iso3888_1_dlc", "fishhook", "combined")
+    assert [s.name for s in c.sets] == ["initial", "linear optimum", "nonlinear optimum"]
+    assert re.match(r"^\d", str(c.landscape_n))
