@@ -11,9 +11,12 @@ One step (``VanSim.advance``), following the measured recipe of the engine notes
    ``setJointMotorControlArray(TORQUE_CONTROL)`` call together with the wheels' drive and
    rolling-resistance torques (TORQUE_CONTROL lasts one step only, so it is re-sent every step); the
    brakes are friction motors set once per control block;
-4. tyre forces (:mod:`fullcar_bullet.tyre`) applied with ``applyExternalForce`` at the contact point on the
-   wheel link, which also gives the wheel its -Fx r spin reaction;
-5. the steering motors' targets (interpolated between the control updates) and ``stepSimulation``.
+4. tyre forces (:mod:`fullcar_bullet.tyre`, computed per wheel by :func:`fullcar_bullet.kernels.wheel_force`)
+   applied with ``applyExternalForce`` at the contact point on the wheel link, which also gives the wheel
+   its -Fx r spin reaction; the aerodynamic drag at the CG;
+5. ``stepSimulation``. The steering joints are velocity motors, set once per control block to the rate
+   that ramps them from their present angles to the new targets over the block (a linear interpolation
+   of the 100 Hz driver output).
 
 Suspension kinematics and the static preload: a leg's force includes the static load at the design ride
 height (``SuspensionLeg.force``), so the van starts in equilibrium at its static ride height; a scaled
@@ -78,8 +81,11 @@ class Ground:
 
 @dataclass
 class Measurement:
-    """The van's state at one instant (SI units, radians; world frame x, y, z; body rates about the body
-    axes; accelerations of the whole-vehicle CG in the horizontal heading frame, ISO 8855 intermediate axes)."""
+    """The van's state at one instant (SI units, radians; world frame x, y, z). Roll and pitch rates are
+    about the body axes (what a body-fixed gyro reads), the yaw rate about the vertical; roll, pitch, yaw
+    are ZYX Euler angles; ax, ay are the whole-vehicle CG accelerations (tyre and drag forces / mass) in the
+    horizontal heading frame (ISO 8855 intermediate axes). Rear travel is at the spring seats, as the half
+    car's travel_L/R."""
 
     t: float
     position: tuple[float, float, float]       # sprung-mass CG [m]
