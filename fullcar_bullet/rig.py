@@ -62,8 +62,8 @@ class RigResponse:
 
 
 def fit_sine(t: np.ndarray, y: np.ndarray, frequency: float) -> complex:
-    """Least-squares fit of y = a sin(wt) + b cos(wt) + c; returns the phasor a + j b... as the complex
-    amplitude relative to sin(wt) (|value| = amplitude)."""
+    """Least-squares fit of y = a sin(wt) + b cos(wt) + c at ``frequency`` [Hz]; returns a + j b, the complex
+    amplitude relative to sin(wt) (its modulus is the amplitude, its argument the phase lead)."""
     w = 2.0 * math.pi * frequency
     basis = np.column_stack([np.sin(w * t), np.cos(w * t), np.ones_like(t)])
     a, b, _ = np.linalg.lstsq(basis, y, rcond=None)[0]

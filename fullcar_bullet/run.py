@@ -433,7 +433,7 @@ def _run_circle(ctx: _Context) -> RunRecord:
                 session.sample(meas, delta * ratio, target, driver.lateral_error)
                 if abs(driver.lateral_error) > c["max_lateral_error_m"] or abs(meas.roll) > ROLLOVER_ANGLE:
                     raise UnattainableSpeedError(
-                        f"the van cannot hold the {radius} m circle at {v_k:.2f} m/s ({a_step(v_k, radius):.2f} "
+                        f"the van cannot hold the {radius} m circle at {v_k:.2f} m/s ({v_k * v_k / radius:.2f} "
                         f"m/s^2): lateral error {driver.lateral_error:.2f} m at t = {meas.t:.2f} s (tyres saturated)")
                 if sim.t >= t_end - measure - 1e-9:
                     acc.append((meas.ay, meas.roll, delta, meas.yaw_rate, meas.speed, driver.lateral_error,
@@ -472,10 +472,6 @@ def _run_circle(ctx: _Context) -> RunRecord:
         "cones_hit": 0, "passed": True,
     })
     return _finish(ctx, summary)
-
-
-def a_step(speed: float, radius: float) -> float:
-    return speed * speed / radius
 
 
 # ------------------------------------------------------------------------------------------------------
