@@ -268,6 +268,14 @@ def _run_tasks(tasks, workers: int, state: _State, bar, out: Path):
                     os.environ.pop(k, None)
                 else:
                     os.environ[k] = v
+    # parallel runs finish in any order: list them in the configured order (manoeuvres, then sets)
+    ver = state.doc["verification"]
+    order = [(t["manoeuvre"], t["set"]["name"]) for t in tasks]
+    state.doc["verification"] = {m: {s: ver[m][s] for mm, s in order if mm == m and s in ver.get(m, {})}
+                                 for m in dict.fromkeys(mm for mm, _ in order) if m in ver}
+    state.doc["outputs"]["mcap"] = [state.doc["verification"][m][s]["mcap"] for m, s in order
+                                    if s in state.doc["verification"].get(m, {})]
+    state.save()
     if bar is not None:
         bar.done(f"{len(tasks)} full-car runs")
 
