@@ -366,9 +366,12 @@ def _reseed(road: dict, seed: int | None) -> dict:
 
 
 def _fit_gradient(ay: np.ndarray, y: np.ndarray) -> tuple[float, float]:
-    """(slope of a straight-line fit, slope at ay = 0 of a quadratic fit) of y against ay."""
+    """(slope of a straight-line fit with intercept -- the ISO regression over the linear range --, slope at
+    a_y = 0 of a quadratic y = c1 a_y + c2 a_y^2 through the origin: the model is left/right symmetric, so
+    roll angle and understeer angle vanish at a_y = 0)."""
     lin = np.polyfit(ay, y, 1)
-    slope0 = np.polyfit(ay, y, 2)[1] if ay.size >= 4 else lin[0]
+    basis = np.column_stack([ay, ay * ay])
+    slope0 = np.linalg.lstsq(basis, y, rcond=None)[0][0] if ay.size >= 3 else lin[0]
     return float(lin[0]), float(slope0)
 
 

@@ -5,11 +5,17 @@ Analytic references (fullcar_bullet.analysis, docstrings there):
 * roll gradient: moment balance about the roll axis through the vehicle description's roll-centre heights
   (which the model's joint geometry reproduces), suspension and tyre roll stiffnesses, unsprung masses;
 * understeer gradient: the linear bicycle model, K = m_f / C_f - m_r / C_r, with the Magic Formula
-  cornering stiffness at the static axle loads. That model is the a_y -> 0 limit, so it is compared with
-  the gradient at a_y = 0 of the measured curve; the straight-line fit over 0-4 m/s^2 (ISO's "linear range")
-  is also checked, against the same model once rolling resistance and drag -- which the bicycle model
-  leaves out and which add understeer through left/right drag differences and the drive force -- are
-  switched off in a copy of the vehicle file.
+  cornering stiffness at the static axle loads. The bicycle model has no rolling resistance and no drag;
+  in the full car they add understeer (the outer wheels' larger rolling resistance is a yaw moment out of
+  the turn, and the drive force needed grows with speed), so the like-for-like check runs a copy of the
+  vehicle with QSY1 = 0 and no drag and compares the ISO straight-line fit over 0-4 m/s^2. For the
+  shipped vehicle the gradient at a_y = 0 (quadratic through the origin) is compared; its straight-line
+  fit is about 0.07 deg/g (35 %) above the bicycle value -- that is the rolling-resistance effect, a few
+  hundredths of a degree of road-wheel angle on a nearly neutral van.
+
+Measured (2 ms step): roll gradient 6.85 deg/g against 6.90 analytic (-0.8 %); understeer at a_y = 0
+0.187 deg/g against 0.186 (+0.1 %; 0.184 at 1 ms), without rolling resistance and drag 0.177 deg/g
+(-5 %).
 """
 
 import math
