@@ -14,11 +14,11 @@ the steering inputs or the speeds themselves; each runner says what it scales.
 from __future__ import annotations
 
 import math
-from pathlib import Path
 
 import numpy as np
 
 from lumped.errors import SimulationError, SuspoptError
+from lumped.provenance import git_state, software_version
 from lumped.suspension_set import SuspensionSet
 from lumped.vehicle import GRAVITY, Vehicle, load_vehicle
 
@@ -38,25 +38,6 @@ SPEED_RAMP = 1.0  # m/s^2: steady-state circle speed steps are ramped at this ra
 
 class UnattainableSpeedError(SuspoptError, ValueError):
     """A requested speed needs more grip than the tyres have (e.g. a circle the van cannot hold)."""
-
-
-def _git_commit() -> str:
-    """The checkout's commit, read from .git without running git (empty if unknown)."""
-    root = Path(__file__).resolve().parents[1] / ".git"
-    try:
-        head = (root / "HEAD").read_text().strip()
-        if head.startswith("ref: "):
-            ref = root / head[5:]
-            if ref.is_file():
-                return ref.read_text().strip()
-            packed = root / "packed-refs"
-            for line in packed.read_text().splitlines() if packed.is_file() else []:
-                if line.endswith(head[5:]):
-                    return line.split()[0]
-            return ""
-        return head
-    except OSError:
-        return ""
 
 
 def _check_shorten(shorten) -> float:
@@ -110,7 +91,7 @@ class _Context:
                       "suspension": self.suspension.to_dict(), "vehicle_name": v.name,
                       "vehicle_file": v.source_file, "vehicle_data": v.raw, "dt": self.dt,
                       "shorten": self.shorten, "seed": self.seed, "software": _software(),
-                      "git_commit": _git_commit(),
+                      "git_commit": git_state()[0],
                       "model": "fullcar_bullet: pybullet multibody, ray-cast MF2002 tyres"})
         self.session = Session(header, self.recorder)
         return self.session
@@ -157,13 +138,7 @@ class _Context:
 def _software() -> dict:
     import pybullet
 
-    try:
-        from importlib.metadata import version
-
-        pkg = version("suspopt")
-    except Exception:  # not installed (running from the checkout)
-        pkg = "checkout"
-    return {"suspopt": pkg, "pybullet_api": str(pybullet.getAPIVersion()), "numpy": np.__version__}
+    return {"suspopt": software_version(), "pybullet_api": str(pybullet.getAPIVersion()), "numpy": np.__version__}
 
 
 def _course(m) -> float:

@@ -16,17 +16,9 @@ from pathlib import Path
 import numpy as np
 
 from lumped.cases import CaseResult, Landscape, landscape, load_case, run_case
+from lumped.provenance import software_version
 
 RESULT_SCHEMA = "suspopt.case-result/1"
-
-
-def software_version() -> str:
-    from importlib.metadata import PackageNotFoundError, version
-
-    try:
-        return version("suspopt")
-    except PackageNotFoundError:
-        return "unknown"
 
 
 def _jsonable(obj):

@@ -58,11 +58,9 @@ from __future__ import annotations
 import io
 import json
 import math
-import subprocess
 from collections.abc import Mapping
 from dataclasses import dataclass, field
 from datetime import UTC, datetime
-from functools import cache
 from pathlib import Path
 
 import mcap.exceptions
@@ -76,6 +74,7 @@ from mcap.writer import CompressionType, Writer
 
 from fullcar_bullet.record import SIGNALS, WHEELS, RecordBlock, RunHeader, RunRecord
 from lumped.errors import DataFileError
+from lumped.provenance import provenance
 
 FORMAT = "suspopt.recording/1"
 
@@ -395,33 +394,6 @@ def _frame_transforms_layout() -> list:
 
 # --------------------------------------------------------------------------------------------------------
 # Provenance
-
-
-@cache
-def provenance() -> dict[str, str]:
-    """Software version (installed ``suspopt`` distribution, else "unknown"), and the git commit of the
-    source tree this module was loaded from with whether tracked files differ from it ("unknown" when the
-    code does not run from a git checkout of this project); computed once per process."""
-    from importlib.metadata import PackageNotFoundError, version
-
-    try:
-        ver = version("suspopt")
-    except PackageNotFoundError:
-        ver = "unknown"
-    root = Path(__file__).resolve().parents[1]
-    commit, dirty = "unknown", "unknown"
-    try:
-        def git(*args: str) -> str:
-            return subprocess.run(["git", *args], cwd=root, capture_output=True, text=True, timeout=10,
-                                  check=True).stdout.strip()
-
-        # an installed copy inside some other repository must not report that repository's commit
-        if Path(git("rev-parse", "--show-toplevel")).resolve() == root:
-            commit = git("rev-parse", "HEAD")
-            dirty = "true" if git("status", "--porcelain", "--untracked-files=no") else "false"
-    except (OSError, subprocess.SubprocessError):
-        pass
-    return {"software_version": ver, "git_commit": commit, "git_dirty": dirty}
 
 
 # --------------------------------------------------------------------------------------------------------

@@ -26,10 +26,11 @@ from dataclasses import replace
 from pathlib import Path
 
 from lumped.cases import CaseResult, load_case
+from lumped.provenance import provenance
 from lumped.suspension_set import AxleSetting, SuspensionSet
 
 from .config import RunConfig, load_config
-from .optimise import _jsonable, optimise_case, software_version, write_json
+from .optimise import _jsonable, optimise_case, write_json
 
 SUMMARY_SCHEMA = "suspopt.run-summary/1"
 # metrics of a verification run that the summary and the report compare (keys of RunRecord.summary)
@@ -76,7 +77,9 @@ class _State:
     def __init__(self, out: Path, config: RunConfig):
         self.out = out
         self.t0 = time.perf_counter()
-        self.doc = {"schema": SUMMARY_SCHEMA, "status": "running", "software_version": software_version(),
+        prov = provenance()
+        self.doc = {"schema": SUMMARY_SCHEMA, "status": "running", "software_version": prov["software_version"],
+                    "git_commit": prov["git_commit"], "git_dirty": prov["git_dirty"],
                     "config": _jsonable(config.raw), "config_source": config.source,
                     "cases": {}, "sets": {}, "verification": {}, "comparison": {},
                     "outputs": {"figures": [], "rrd": [], "mcap": [], "report": None}, "missing": [],

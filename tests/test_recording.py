@@ -147,12 +147,18 @@ def test_metadata_records_describe_the_run(tmp_path):
     prov, run = meta["suspopt.provenance"], meta["suspopt.run"]
     assert prov["format"] == "suspopt.recording/1"
     assert prov["software_version"]
+    import pipeline.recording
+
     try:
         head = subprocess.run(["git", "rev-parse", "HEAD"], cwd=REPO, capture_output=True, text=True,
                               check=True).stdout.strip()
     except (OSError, subprocess.CalledProcessError):
         head = "unknown"
-    assert prov["git_commit"] == head and prov["git_dirty"] in ("true", "false", "unknown")
+    # the commit is known only when the code runs from this checkout (an editable install or PYTHONPATH);
+    # a non-editable install runs copies and says "unknown" rather than guess
+    from_checkout = Path(pipeline.recording.__file__).resolve().is_relative_to(REPO.resolve())
+    assert prov["git_commit"] == (head if from_checkout else "unknown")
+    assert prov["git_dirty"] in ("true", "false", "unknown")
     assert run["manoeuvre"] == "iso3888_1_dlc" and run["suspension"] == "baseline"
     assert run["seed"] == "7" and run["note"] == "synthetic run for tests"
     assert json.loads(run["config"]) == record.header.metadata["config"]
