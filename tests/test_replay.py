@@ -25,10 +25,8 @@ SLUGS = ("baseline", "linear_optimum", "nonlinear_optimum")
 
 
 @pytest.fixture
-def cli(monkeypatch):
-    """pipeline.cli.main with only the replay subcommand registered (the other subcommands belong to other
-    modules and are tested there)."""
-    monkeypatch.setattr(pipeline.cli, "COMMAND_MODULES", ("pipeline.cmd_replay",))
+def cli():
+    """The real command line entry point, ``suspopt ...``."""
     return pipeline.cli.main
 
 
