@@ -25,6 +25,7 @@ from __future__ import annotations
 import math
 from bisect import bisect_right
 from dataclasses import dataclass, field, replace
+from functools import lru_cache
 from pathlib import Path
 
 import numpy as np
@@ -145,11 +146,14 @@ class Linear(_Scaled):
                 "scale_compression": self.scale_compression, "scale_extension": self.scale_extension}
 
 
-def _pchip_slopes(x: np.ndarray, y: np.ndarray) -> np.ndarray:
-    """Fritsch-Carlson monotone cubic slopes (as scipy.interpolate.PchipInterpolator)."""
+@lru_cache(maxsize=256)
+def _pchip_slopes(x: tuple[float, ...], y: tuple[float, ...]) -> tuple[float, ...]:
+    """Fritsch-Carlson monotone cubic slopes (as scipy.interpolate.PchipInterpolator); cached, because
+    every rescaled copy of a table (an optimiser makes thousands) has the same knots."""
     from scipy.interpolate import PchipInterpolator
 
-    return PchipInterpolator(x, y).derivative()(x)
+    xa, ya = np.asarray(x), np.asarray(y)
+    return tuple(float(v) for v in PchipInterpolator(xa, ya).derivative()(xa))
 
 
 @dataclass(frozen=True)
@@ -182,7 +186,7 @@ class Table(_Scaled):
             raise ValueError(f"{self.name}: table force must be monotone non-decreasing (row {i + 1} to {i + 2})")
         object.__setattr__(self, "x", tuple(float(v) for v in x))
         object.__setattr__(self, "f", tuple(float(v) for v in f))
-        object.__setattr__(self, "_d", tuple(float(v) for v in _pchip_slopes(x, f)))
+        object.__setattr__(self, "_d", _pchip_slopes(self.x, self.f))
 
     @property
     def is_linear(self) -> bool:
@@ -283,13 +287,8 @@ class ExpDamper(_Scaled):
     def __post_init__(self):
         if not (self.v_min < 0.0 < self.v_max):
             raise ValueError(f"exp damper velocity range must straddle 0, got [{self.v_min}, {self.v_max}]")
-        for name, branch, lo, hi in (("compression", self.compression, 0.0, self.v_max),
-                                     ("extension", self.extension, self.v_min, 0.0)):
-            vs = np.linspace(lo, hi, 201)
-            slopes = [branch.slope(v) for v in vs]
-            if min(slopes) <= 0.0 or not all(map(math.isfinite, slopes)):
-                raise FitError(f"exp damper {name} branch is not monotone increasing on [{lo}, {hi}] m/s "
-                               f"(min slope {min(slopes):.4g} N s/m); the fitted shape cannot be used")
+        _check_monotone_branch("compression", self.compression, 0.0, self.v_max)
+        _check_monotone_branch("extension", self.extension, self.v_min, 0.0)
 
     @property
     def is_linear(self) -> bool:
@@ -312,10 +311,15 @@ class ExpDamper(_Scaled):
         return self.extension.slope(max(v, self.v_min))
 
     def pack(self) -> np.ndarray:
-        c, e = self.compression, self.extension
-        return np.array(self._header(KIND_EXP) + [
-            c.A, c.k, c.B, c.q, e.A, e.k, e.B, e.q, self.v_min, self.v_max,
-            e.force(self.v_min), e.slope(self.v_min), c.force(self.v_max), c.slope(self.v_max)])
+        """Compiled form: each branch tabulated on a uniform grid of ``TABLE_INTERVALS`` intervals with the
+        exact force and slope at the knots, evaluated by cubic Hermite interpolation (error below 1e-6 of
+        the force for the shipped curves, checked by the tests); outside [v_min, v_max] the same linear
+        continuation as :meth:`force`. Two exponentials per call made the damper the dearest part of the
+        nonlinear RK4 loops; the table costs a multiply, a floor and a cubic."""
+        return np.concatenate([np.array(self._header(KIND_EXP)),
+                               _exp_table(self.compression, self.extension, self.v_min, self.v_max)])
+
+    TABLE_INTERVALS = 256
 
     def describe(self) -> dict:
         c, e = self.compression, self.extension
@@ -327,6 +331,31 @@ class ExpDamper(_Scaled):
         if self.fit is not None:
             d["fit"] = self.fit.describe()
         return d
+
+
+@lru_cache(maxsize=256)
+def _check_monotone_branch(name: str, branch: ExpBranch, lo: float, hi: float) -> None:
+    """A fitted branch must be monotone increasing over its data range (cached: rescaled copies of a
+    damper share their branches)."""
+    slopes = [branch.slope(v) for v in np.linspace(lo, hi, 201)]
+    if min(slopes) <= 0.0 or not all(map(math.isfinite, slopes)):
+        raise FitError(f"exp damper {name} branch is not monotone increasing on [{lo}, {hi}] m/s "
+                       f"(min slope {min(slopes):.4g} N s/m); the fitted shape cannot be used")
+
+
+@lru_cache(maxsize=64)
+def _exp_table(c: ExpBranch, e: ExpBranch, v_min: float, v_max: float) -> np.ndarray:
+    """The scale-free payload of :meth:`ExpDamper.pack` (the scale factors go in the header), cached: an
+    optimiser packs the same shape with new scale factors thousands of times."""
+    n = ExpDamper.TABLE_INTERVALS
+    ve = np.linspace(v_min, 0.0, n + 1)
+    vc = np.linspace(0.0, v_max, n + 1)
+    out = np.concatenate([[float(n), v_min, v_max, n / -v_min, n / v_max,
+                           e.force(v_min), e.slope(v_min), c.force(v_max), c.slope(v_max)],
+                          [e.force(v) for v in ve], [e.slope(v) for v in ve], [c.force(v) for v in vc],
+                          [c.slope(v) for v in vc]])
+    out.flags.writeable = False
+    return out
 
 
 @dataclass(frozen=True)
@@ -591,6 +620,20 @@ class SuspensionLeg:
             c, e = (damper, damper) if isinstance(damper, (int, float)) else damper
             leg = replace(leg, damper=leg.damper.with_scale(c, e))
         return leg
+
+    def max_rates(self) -> tuple[float, float]:
+        """Largest elastic slope [N/m] over the stop range plus 50 mm either side, and largest damper slope
+        [N s/m] over +-3 m/s: the stiffest linearisation, for the RK4 step-size check. Central differences of
+        the compiled force laws on 241-point grids (cheap enough to run for every design of a landscape)."""
+        from . import kernels
+
+        pack = self.pack()
+        s = np.linspace(-self.rebound_stop.clearance - 0.05, self.bump_stop.clearance + 0.05, 241)
+        v = np.linspace(-3.0, 3.0, 241)
+        zero = np.zeros_like(s)
+        elastic = kernels.leg_force_array(pack, s, zero) - kernels.leg_force_array(pack, zero, zero)
+        damper = kernels.leg_force_array(pack, zero, v) - kernels.leg_force_array(pack, zero, zero)
+        return float(np.max(np.diff(elastic) / np.diff(s))), float(np.max(np.diff(damper) / np.diff(v)))
 
     @property
     def design_load(self) -> float:

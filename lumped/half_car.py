@@ -124,10 +124,7 @@ class HalfCarParams:
     def max_stable_dt(self) -> float:
         """Largest stable RK4 step [s] with the stiffest elastic slope over the stop range and the
         largest damper slope over +-3 m/s."""
-        leg = self.leg
-        travel = np.linspace(-leg.rebound_stop.clearance - 0.05, leg.bump_stop.clearance + 0.05, 121)
-        k = max(leg.elastic_slope(s) for s in travel)
-        c = max(leg.damper.slope(v) for v in np.linspace(-3.0, 3.0, 121))
+        k, c = self.leg.max_rates()
         A, _ = _matrices(self, k, c)
         return RK4_STABILITY_LIMIT / float(np.max(np.abs(np.linalg.eigvals(A))))
 

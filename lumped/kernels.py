@@ -66,16 +66,31 @@ def packed_force(buf, off, x):
         return s * ((2.0 * t3 - 3.0 * t2 + 1.0) * buf[fs + lo] + (t3 - 2.0 * t2 + t) * h * buf[ds + lo]
                     + (-2.0 * t3 + 3.0 * t2) * buf[fs + lo + 1] + (t3 - t2) * h * buf[ds + lo + 1])
     if kind == _KE:
+        # tabulated exp damper (ExpDamper.pack): [n, v_min, v_max, n/|v_min|, n/v_max, F(v_min), F'(v_min),
+        # F(v_max), F'(v_max), F_ext (n+1), D_ext (n+1), F_comp (n+1), D_comp (n+1)]
         p = off + 3
+        n = int(buf[p])
         if x >= 0.0:
-            vmax = buf[p + 9]
-            if x > vmax:
-                return s * (buf[p + 12] + buf[p + 13] * (x - vmax))
-            return s * (buf[p] * math.exp(-buf[p + 1] * x) + buf[p + 2] * math.exp(buf[p + 3] * x)) * x
-        vmin = buf[p + 8]
-        if x < vmin:
-            return s * (buf[p + 10] + buf[p + 11] * (x - vmin))
-        return s * (buf[p + 4] * math.exp(-buf[p + 5] * x) + buf[p + 6] * math.exp(buf[p + 7] * x)) * x
+            vmax = buf[p + 2]
+            if x >= vmax:
+                return s * (buf[p + 7] + buf[p + 8] * (x - vmax))
+            u = x * buf[p + 4]
+            fo = p + 9 + 2 * (n + 1)
+            h = vmax / n
+        else:
+            vmin = buf[p + 1]
+            if x <= vmin:
+                return s * (buf[p + 5] + buf[p + 6] * (x - vmin))
+            u = (x - vmin) * buf[p + 3]
+            fo = p + 9
+            h = -vmin / n
+        i = min(int(u), n - 1)
+        t = u - i
+        t2 = t * t
+        t3 = t2 * t
+        do = fo + n + 1
+        return s * ((2.0 * t3 - 3.0 * t2 + 1.0) * buf[fo + i] + (t3 - 2.0 * t2 + t) * h * buf[do + i]
+                    + (-2.0 * t3 + 3.0 * t2) * buf[fo + i + 1] + (t3 - t2) * h * buf[do + i + 1])
     return 0.0
 
 

@@ -163,10 +163,7 @@ def natural_frequencies(p: QuarterCarParams) -> tuple[float, float]:
 def max_stable_dt(p: QuarterCarParams) -> float:
     """Largest time step [s] for which RK4 is stable with margin, using the stiffest elastic slope over
     the stop range and the largest damper slope over +-3 m/s (a conservative linearisation)."""
-    leg = p.leg
-    travel = np.linspace(-leg.rebound_stop.clearance - 0.05, leg.bump_stop.clearance + 0.05, 121)
-    k = max(leg.elastic_slope(s) for s in travel)
-    c = max(leg.damper.slope(v) for v in np.linspace(-3.0, 3.0, 121))
+    k, c = p.leg.max_rates()
     A, *_ = _matrices(p.sprung_mass, p.unsprung_mass, k, c, p.tyre_stiffness, p.tyre_damping)
     return RK4_STABILITY_LIMIT / float(np.max(np.abs(np.linalg.eigvals(A))))
 

@@ -123,7 +123,12 @@ def test_compiled_evaluation_matches_python(vehicle):
                             np.nextafter(knots, -np.inf), np.nextafter(knots, np.inf)])
         want = np.array([c.force(float(xi)) for xi in x])
         got = kernels.packed_force_array(c.pack(), x)
-        np.testing.assert_allclose(got, want, rtol=1e-12, atol=1e-9)
+        if isinstance(c, ExpDamper):
+            # compiled form is a 256-interval cubic Hermite table of the exact branches (ExpDamper.pack):
+            # within 1e-6 of the largest force, measured 2e-7
+            np.testing.assert_allclose(got, want, rtol=0.0, atol=1e-6 * np.max(np.abs(want)))
+        else:
+            np.testing.assert_allclose(got, want, rtol=1e-12, atol=1e-9)
 
 
 def test_leg_compiled_matches_python(vehicle):
@@ -133,7 +138,8 @@ def test_leg_compiled_matches_python(vehicle):
         s = rng.uniform(-0.15, 0.15, 2000)  # reaches both stops
         w = rng.uniform(-2.0, 2.0, 2000)
         want = np.array([leg.force(a, b) for a, b in zip(s, w)])
-        np.testing.assert_allclose(kernels.leg_force_array(leg.pack(), s, w), want, rtol=1e-12, atol=1e-8)
+        tol = 1e-6 * np.max(np.abs(want)) if isinstance(leg.damper, ExpDamper) else 1e-8
+        np.testing.assert_allclose(kernels.leg_force_array(leg.pack(), s, w), want, rtol=1e-12, atol=tol)
 
 
 def test_stops_and_bar():
