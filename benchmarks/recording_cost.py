@@ -2,9 +2,9 @@
 
     PYTHONPATH=. python benchmarks/recording_cost.py [--duration 20] [--repeats 5] [--step-us 35]
 
-If ``fullcar_bullet.run_manoeuvre`` exists, the double lane change is simulated with and without the MCAP
-recorder and the difference is reported as a fraction of the simulation time. Otherwise (and always, as a
-per-sample figure) a synthetic lane-change record (tests/synthetic_runs.py) is streamed through
+The double lane change is simulated on the full car with and without the MCAP recorder and the difference
+is reported as a fraction of the simulation time. As a per-sample figure, a synthetic lane-change record
+(tests/synthetic_runs.py) is also streamed through
 ``McapRecorder`` in 0.25 s blocks as the simulation would, and the cost per recorded sample is compared
 with a 1 kHz simulation at ``--step-us`` microseconds per step (35 us: the prototype's 29x real time).
 """
@@ -12,7 +12,6 @@ with a 1 kHz simulation at ``--step-us`` microseconds per step (35 us: the proto
 from __future__ import annotations
 
 import argparse
-import inspect
 import statistics
 import sys
 import tempfile
@@ -53,24 +52,19 @@ def mcap_write_cost(record, path: Path, repeats: int, compression: str) -> tuple
 
 
 def fullcar_comparison(folder: Path, repeats: int) -> None:
-    try:
-        from fullcar_bullet import run_manoeuvre
-    except ImportError:
-        print("fullcar_bullet.run_manoeuvre not available yet: synthetic figures only\n")
-        return
-    params = inspect.signature(run_manoeuvre).parameters
-    if "recorder" not in params:
-        print(f"fullcar_bullet.run_manoeuvre{inspect.signature(run_manoeuvre)} takes no recorder: skipped\n")
-        return
-    manoeuvre = "iso3888_1_dlc"
-    try:
-        run_manoeuvre(manoeuvre)                  # warm-up, and a check that it runs with defaults
-    except TypeError as e:
-        print(f"fullcar_bullet.run_manoeuvre{inspect.signature(run_manoeuvre)} needs more than a manoeuvre "
-              f"name ({e}): skipped\n")
-        return
-    plain = _median_time(lambda: run_manoeuvre(manoeuvre), repeats)
-    recorded = _median_time(lambda: run_manoeuvre(manoeuvre, recorder=McapRecorder(folder / "dlc.mcap")), repeats)
+    """The double lane change on the full car (initial suspension set), with and without the recorder."""
+    from fullcar_bullet import run_manoeuvre
+    from lumped.suspension_set import SuspensionSet
+
+    manoeuvre, suspension = "iso3888_1_dlc", SuspensionSet()
+    run_manoeuvre(manoeuvre, suspension)  # warm-up (compilation, URDF)
+    plain = _median_time(lambda: run_manoeuvre(manoeuvre, suspension), repeats)
+
+    def recorded_run():
+        with McapRecorder(folder / "dlc.mcap") as rec:
+            run_manoeuvre(manoeuvre, suspension, recorder=rec)
+
+    recorded = _median_time(recorded_run, repeats)
     record = read_recording(folder / "dlc.mcap")
     sim_s = float(record.t[-1] - record.t[0]) if len(record.t) else float("nan")
     print(f"full car, {manoeuvre}: {sim_s:.1f} s simulated, {len(record.t)} samples "
