@@ -33,7 +33,6 @@ simulation stand-in for a displaced cone.
 from __future__ import annotations
 
 import math
-import tomllib
 from dataclasses import dataclass
 from importlib import resources
 from pathlib import Path
@@ -41,7 +40,7 @@ from typing import Any
 
 import numpy as np
 
-from lumped.errors import DataFileError
+from lumped.errors import DataFileError, read_toml
 
 from .driver import Path as RefPath
 
@@ -303,13 +302,7 @@ def load_manoeuvre(name_or_path: str | Path | dict) -> Manoeuvre:
         if not shipped.is_file():
             raise DataFileError(f"unknown manoeuvre {str(name_or_path)!r}; shipped: {', '.join(list_manoeuvres())}")
         p = shipped
-    if not p.is_file():
-        raise DataFileError(f"{p}: manoeuvre file not found")
-    try:
-        data = tomllib.loads(p.read_text())
-    except tomllib.TOMLDecodeError as e:
-        raise DataFileError(f"{p}: not valid TOML ({e})") from None
-    return parse_manoeuvre(data, str(p))
+    return parse_manoeuvre(read_toml(p, "manoeuvre"), str(p))
 
 
 # ------------------------------------------------------------------------------------------------------

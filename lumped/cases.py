@@ -18,7 +18,6 @@ from __future__ import annotations
 
 import math
 import time
-import tomllib
 from dataclasses import dataclass, field
 from importlib import resources
 from pathlib import Path
@@ -27,7 +26,7 @@ import numpy as np
 
 from . import half_car, inputs, quarter_car
 from .characteristics import RIDE_HEIGHT_MODES
-from .errors import DataFileError, SimulationError
+from .errors import DataFileError, SimulationError, read_toml
 from .objectives import Objective, ObjectiveContext, Term, body_acceleration, roll, tyre_force_change
 from .optimizer import METHODS, OptimisationResult, minimise
 from .ride import RideMetrics, ride_metrics
@@ -253,11 +252,7 @@ def load_case(name_or_path: str | Path) -> Case:
         if not matches:
             raise DataFileError(f"unknown case {name_or_path!r}; the shipped cases are: {', '.join(list_cases())}")
         path = Path(str(matches[0]))
-    try:
-        data = tomllib.loads(path.read_text())
-    except tomllib.TOMLDecodeError as e:
-        raise DataFileError(f"{path}: not valid TOML ({e})") from None
-    return case_from_dict(data, str(path))
+    return case_from_dict(read_toml(path, "case"), str(path))
 
 
 # ------------------------------------------------------------------------------------------------------

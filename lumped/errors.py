@@ -20,3 +20,18 @@ class FitError(SuspoptError, ValueError):
 
 class SimulationError(SuspoptError, RuntimeError):
     """A simulation diverged or produced non-finite values; the message gives the time it happened."""
+
+
+def read_toml(path, what: str = "data") -> dict:
+    """Parse a TOML file, turning a missing file or a syntax error into a :class:`DataFileError` that names
+    the file (``what`` says what kind of file, e.g. "vehicle")."""
+    import tomllib
+    from pathlib import Path
+
+    path = Path(path)
+    if not path.is_file():
+        raise DataFileError(f"{path}: {what} file not found")
+    try:
+        return tomllib.loads(path.read_text())
+    except tomllib.TOMLDecodeError as e:
+        raise DataFileError(f"{path}: not valid TOML ({e})") from None

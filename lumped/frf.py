@@ -99,6 +99,18 @@ def _check_fs(fs) -> float:
     return fs
 
 
+def _check_io(u, y, fs):
+    """Validated (fs, u, y): u one-dimensional, y (N,) or (n_outputs, N) with the same N."""
+    fs = _check_fs(fs)
+    u = as_signal(u, "u", min_length=2)
+    y = as_signal(y, "y", min_length=2)
+    if u.ndim != 1:
+        raise ValueError(f"u must be one-dimensional, got shape {u.shape}")
+    if y.ndim not in (1, 2) or y.shape[-1] != u.size:
+        raise ValueError(f"y must have shape ({u.size},) or (n_outputs, {u.size}), got {y.shape}")
+    return fs, u, y
+
+
 def estimate_frf(u, y, fs: float, nperseg: int | None = None, *, noverlap: int | None = None,
                  window: str = "hann", detrend: str | bool = "constant") -> FrequencyResponse:
     """H1 estimate of the frequency response from input ``u`` to output ``y``.
@@ -126,13 +138,7 @@ def estimate_frf(u, y, fs: float, nperseg: int | None = None, *, noverlap: int |
     FrequencyResponse
         f [Hz] from 0 to fs/2, H = G_uy / G_uu, coherence |G_uy|^2 / (G_uu G_yy).
     """
-    fs = _check_fs(fs)
-    u = as_signal(u, "u", min_length=2)
-    y = as_signal(y, "y", min_length=2)
-    if u.ndim != 1:
-        raise ValueError(f"u must be one-dimensional, got shape {u.shape}")
-    if y.ndim not in (1, 2) or y.shape[-1] != u.size:
-        raise ValueError(f"y must have shape ({u.size},) or (n_outputs, {u.size}), got {y.shape}")
+    fs, u, y = _check_io(u, y, fs)
     if nperseg is None:
         nperseg = max(16, u.size // 8)
     if isinstance(nperseg, bool) or not isinstance(nperseg, (int, np.integer)) or not 2 <= nperseg <= u.size:
@@ -170,13 +176,7 @@ def sweep_frf(u, y, fs: float) -> FrequencyResponse:
         f = k fs / N [Hz], H, and coherence = NaN (undefined for a single record). Only frequencies where
         the input has energy (the chirp's band) are meaningful.
     """
-    fs = _check_fs(fs)
-    u = as_signal(u, "u", min_length=2)
-    y = as_signal(y, "y", min_length=2)
-    if u.ndim != 1:
-        raise ValueError(f"u must be one-dimensional, got shape {u.shape}")
-    if y.ndim not in (1, 2) or y.shape[-1] != u.size:
-        raise ValueError(f"y must have shape ({u.size},) or (n_outputs, {u.size}), got {y.shape}")
+    fs, u, y = _check_io(u, y, fs)
     big_u = np.fft.rfft(u)
     big_y = np.fft.rfft(y, axis=-1)
     with np.errstate(divide="ignore", invalid="ignore"):

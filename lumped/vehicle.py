@@ -13,7 +13,6 @@ The loaded :class:`Vehicle` keeps the provenance string of every number in ``Veh
 from __future__ import annotations
 
 import math
-import tomllib
 from dataclasses import dataclass, field
 from importlib import resources
 from pathlib import Path
@@ -30,7 +29,7 @@ from .characteristics import (
     fit_exp_damper,
     read_curve,
 )
-from .errors import DataFileError, FitError
+from .errors import DataFileError, FitError, read_toml
 
 GRAVITY = 9.81  # m/s^2, standard value used throughout the project
 SCHEMA = "suspopt.vehicle/1"
@@ -495,12 +494,7 @@ def load_vehicle(path: str | Path | None = None) -> Vehicle:
     if path is None:
         path = Path(str(resources.files("lumped") / "data" / "transit_connect.toml"))
     path = Path(path)
-    if not path.is_file():
-        raise DataFileError(f"{path}: vehicle file not found")
-    try:
-        data = tomllib.loads(path.read_text())
-    except tomllib.TOMLDecodeError as e:
-        raise DataFileError(f"{path}: not valid TOML ({e})") from None
+    data = read_toml(path, "vehicle")
     r = _Reader(path, data)
     top = {"schema", "name", "geometry", "mass", "tyre", "front", "rear", "steering", "driveline", "aero"}
     r.check_keys(data, top, "top level")

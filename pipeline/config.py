@@ -9,7 +9,7 @@ from dataclasses import dataclass, field
 from importlib import resources
 from pathlib import Path
 
-from lumped.errors import DataFileError
+from lumped.errors import DataFileError, read_toml
 from lumped.suspension_set import AxleSetting
 
 SCHEMA = "suspopt.run/1"
@@ -94,17 +94,10 @@ def load_config(path: str | Path | None = None) -> RunConfig:
     Everything that can be checked before work starts is checked here: keys, types, ranges, that the
     vehicle file, the cases and the manoeuvres exist, and that every set's cases are in the case list."""
     if path is None:
-        text = (resources.files("pipeline") / "data" / "default_run.toml").read_text()
+        d = tomllib.loads((resources.files("pipeline") / "data" / "default_run.toml").read_text())
         src = "default_run.toml"
     else:
-        p = Path(path)
-        if not p.is_file():
-            raise DataFileError(f"{p}: configuration file not found")
-        text, src = p.read_text(), str(p)
-    try:
-        d = tomllib.loads(text)
-    except tomllib.TOMLDecodeError as e:
-        raise DataFileError(f"{src}: not valid TOML ({e})") from None
+        d, src = read_toml(path, "configuration"), str(path)
     v = _V(src)
     v.keys(d, "top level", {"schema", "vehicle", "optimisation", "verification", "outputs"}, {"schema"})
     if d["schema"] != SCHEMA:
