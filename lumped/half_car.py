@@ -28,7 +28,7 @@ from __future__ import annotations
 
 import math
 from dataclasses import dataclass, replace
-from functools import cached_property
+from functools import cached_property, lru_cache
 
 import numpy as np
 
@@ -295,8 +295,12 @@ def _output_map(p: HalfCarParams, ss: StateSpace):
     return Cy, Dy, y0
 
 
+@lru_cache(maxsize=8)
 def _stack(left: TrackInput, right: TrackInput) -> np.ndarray:
-    return np.vstack([left.z, right.z, left.zd, right.zd])
+    """(4, 2n+1) inputs z_rL, z_rR, zd_rL, zd_rR; cached, as an optimiser reuses one road pair."""
+    u = np.vstack([left.z, right.z, left.zd, right.zd])
+    u.flags.writeable = False
+    return u
 
 
 def _linear_response(p: HalfCarParams, left: TrackInput, right: TrackInput) -> TimeResponse | None:
@@ -305,9 +309,9 @@ def _linear_response(p: HalfCarParams, left: TrackInput, right: TrackInput) -> T
     ss = state_space(p)
     Cy, Dy, y0 = _output_map(p, ss)
     U = _stack(left, right)
-    X = integrate_linear(ss, U, left.dt, "half car")
-    U0 = np.ascontiguousarray(U[:, ::2])
-    ftl, ftr, trl, trr = output_rows(Cy, Dy, y0, X, U0, (14, 15, 16, 17))
+    rows = [14, 15, 16, 17]
+    X, (ftl, ftr, trl, trr) = integrate_linear(ss, U, left.dt, "half car", Cy[rows], Dy[rows], y0[rows])
+    U0 = U[:, ::2]
     leg = p.leg
     if (max(trl.max(), trr.max()) > leg.bump_stop.clearance
             or min(trl.min(), trr.min()) < -leg.rebound_stop.clearance):

@@ -360,25 +360,33 @@ def rk4_matrices(A: np.ndarray, B: np.ndarray, dt: float):
 _LINEAR_KERNELS: dict = {}
 
 
-def linear_states_kernel(nx: int, m: int):
-    """Compiled RK4-equivalent recurrence for nx states and m inputs:
+def linear_states_kernel(nx: int, m: int, ny: int):
+    """Compiled RK4-equivalent recurrence for nx states, m inputs and ny extra outputs:
     X[:, k+1] = P X[:, k] + Q [u(k); u(k+1/2); u(k+1)], with Q = [Q0 | Qh | Q1] (nx, 3m), U (m, 2n+1) on
-    the half-step grid, X (nx, n+1). The sizes are compile-time constants of the returned function, so
-    the small loops unroll: measured 0.75 ms instead of 2.0 ms for the half car's 20 s run."""
-    key = (nx, m)
+    the half-step grid, X (nx, n+1); and Y[:, k] = Cy X[:, k] + Dy u(k) + y0 (ny rows). The sizes are
+    compile-time constants of the returned function, so the small loops unroll: measured 0.75 ms instead
+    of 2.0 ms for the half car's 20 s run, and the outputs cost less here than as a numpy product after."""
+    key = (nx, m, ny)
     if key not in _LINEAR_KERNELS:
 
         @njit(cache=True)
-        def recurrence(P, Q, U, X):
+        def recurrence(P, Q, Cy, Dy, y0, U, X, Y):
             n = (U.shape[1] - 1) // 2
             x = np.zeros(nx)
             xn = np.empty(nx)
             for k in range(n + 1):
+                j = 2 * k
                 for i in range(nx):
                     X[i, k] = x[i]
+                for r in range(ny):
+                    acc = y0[r]
+                    for c in range(nx):
+                        acc += Cy[r, c] * x[c]
+                    for c in range(m):
+                        acc += Dy[r, c] * U[c, j]
+                    Y[r, k] = acc
                 if k == n:
                     break
-                j = 2 * k
                 for i in range(nx):
                     acc = 0.0
                     for c in range(nx):

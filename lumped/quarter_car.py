@@ -208,9 +208,9 @@ def _linear_response(p: QuarterCarParams, road: TrackInput) -> TimeResponse | No
     regime (a stop engaged or the tyre lifted off), so the caller falls back to the nonlinear kernel."""
     ss = state_space(p)
     Cy, Dy, y0 = _output_map(p, ss)
-    X = integrate_linear(ss, road.stacked, road.dt, "quarter car")
+    rows = [7, 8]
+    X, (ft, travel) = integrate_linear(ss, road.stacked, road.dt, "quarter car", Cy[rows], Dy[rows], y0[rows])
     U0 = road.stacked_out
-    ft, travel = output_rows(Cy, Dy, y0, X, U0, (7, 8))
     leg = p.leg
     if travel.max() > leg.bump_stop.clearance or travel.min() < -leg.rebound_stop.clearance:
         return None

@@ -91,20 +91,23 @@ def check_dt(dt: float, limit: float, model: str) -> None:
                          f"(RK4 needs dt <= {limit * 1e3:.3g} ms for this design)")
 
 
-def integrate_linear(ss: StateSpace, U: np.ndarray, dt: float, model: str) -> np.ndarray:
+def integrate_linear(ss: StateSpace, U: np.ndarray, dt: float, model: str, Cy: np.ndarray, Dy: np.ndarray,
+                     y0: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
     """States X (nx, n+1) on the output grid for inputs U (m, 2n+1) on the half-step grid, from the
     RK4-equivalent linear recurrence (:func:`lumped.kernels.rk4_matrices`), so the numbers equal those of
-    the RK4 kernels to rounding."""
+    the RK4 kernels to rounding; and the output rows Y = Cy X + Dy u + y0 computed alongside."""
     check_dt(dt, rk4_stable_dt(ss.A), model)
     P, Q0, Qh, Q1 = kernels.rk4_matrices(ss.A, ss.B, dt)
     nx, m = ss.B.shape
     n = (U.shape[1] - 1) // 2
     X = np.empty((nx, n + 1))
-    bad = kernels.linear_states_kernel(nx, m)(P, np.ascontiguousarray(np.hstack([Q0, Qh, Q1])),
-                                               np.ascontiguousarray(U), X)
+    Y = np.empty((Cy.shape[0], n + 1))
+    bad = kernels.linear_states_kernel(nx, m, Cy.shape[0])(
+        P, np.ascontiguousarray(np.hstack([Q0, Qh, Q1])), np.ascontiguousarray(Cy), np.ascontiguousarray(Dy),
+        np.ascontiguousarray(y0, dtype=float), np.ascontiguousarray(U), X, Y)
     if bad >= 0:
         raise SimulationError(f"{model} simulation diverged at t = {bad * dt:.4f} s (non-finite state)")
-    return X
+    return X, Y
 
 
 def output_rows(Cy: np.ndarray, Dy: np.ndarray, y0: np.ndarray, X: np.ndarray, U0: np.ndarray, rows) -> np.ndarray:
