@@ -5,6 +5,7 @@ from dataclasses import replace
 
 import numpy as np
 import pytest
+from helpers import steady_sine_gain
 
 from lumped import half_car as hc
 from lumped import inputs
@@ -22,15 +23,6 @@ def nonlinear(vehicle):
     return hc.HalfCarParams.from_vehicle(vehicle, "nonlinear", "nonlinear")
 
 
-def _gain(r, name, f, t_from):
-    keep = r.t >= t_from
-    w = 2 * math.pi * f
-    t = r.t[keep]
-    M = np.column_stack([np.sin(w * t), np.cos(w * t), np.ones_like(t)])
-    a, b, _ = np.linalg.lstsq(M, r[name][keep], rcond=None)[0]
-    return a + 1j * b
-
-
 @pytest.mark.parametrize("f", [0.1, 0.7, 1.5, 4.0, 10.5, 20.0])
 @pytest.mark.parametrize("sign", [1.0, -1.0])  # in-phase (bounce) and antiphase (roll) road inputs
 def test_sine_response_matches_transfer_function(linear, f, sign):
@@ -45,7 +37,7 @@ def test_sine_response_matches_transfer_function(linear, f, sign):
     for out in outs:
         want = ss.road_response([f], out, {"z_rL": 0.004, "z_rR": sign * 0.004},
                                 {"z_rL": "zd_rL", "z_rR": "zd_rR"})[0]
-        got = _gain(r, out, f, duration - periods / f)
+        got = steady_sine_gain(r, out, f, duration - periods / f)
         assert abs(got - want) / abs(want) < 0.01, (out, f, got, want)
 
 

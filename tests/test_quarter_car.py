@@ -4,6 +4,7 @@ import math
 
 import numpy as np
 import pytest
+from helpers import steady_sine_gain
 
 from lumped import inputs
 from lumped import quarter_car as qc
@@ -23,16 +24,6 @@ def nonlinear(vehicle):
     return qc.QuarterCarParams.from_vehicle(vehicle, "linear", "nonlinear")
 
 
-def _steady_sine_gain(r, name, f, t_from):
-    """Complex amplitude of signal `name` at frequency f [Hz] (least squares on sin/cos after t_from)."""
-    keep = r.t >= t_from
-    t, y = r.t[keep], r[name][keep]
-    w = 2 * math.pi * f
-    M = np.column_stack([np.sin(w * t), np.cos(w * t), np.ones_like(t)])
-    a, b, _ = np.linalg.lstsq(M, y, rcond=None)[0]
-    return a + 1j * b
-
-
 @pytest.mark.parametrize("f", [0.1, 0.5, 1.2, 3.0, 8.0, 12.7, 20.0])
 def test_sine_response_matches_transfer_function(linear, f):
     ss = qc.state_space(linear)
@@ -43,7 +34,7 @@ def test_sine_response_matches_transfer_function(linear, f):
     r = qc.simulate(linear, road)
     for out in ("z_s", "z_u", "a_s", "a_u"):
         want = ss.road_response([f], out, {"z_r": 0.005}, {"z_r": "zd_r"})[0]
-        got = _steady_sine_gain(r, out, f, duration - periods / f)
+        got = steady_sine_gain(r, out, f, duration - periods / f)
         assert abs(got - want) / abs(want) < 0.01, (out, f, got, want)
 
 
