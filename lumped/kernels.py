@@ -227,7 +227,7 @@ def _leg_force_flat(leg, lay, travel, velocity):
     return e, packed_force(leg, lay[4], velocity)
 
 
-@njit(cache=True)
+@njit(cache=True, inline="always")
 def _hc_acc(legL, layL, legR, layR, c, fs0, zs, ps, zu, pu, vzs, vps, vzu, vpu, zl, zld, zrr, zrrd):
     """Accelerations and forces of the half car; c = (m_s, I_s, m_u, I_u, k_t, c_t, liftoff, y_s, y_d,
     y_t, k_arb, travel0, tyre deflection0)."""
