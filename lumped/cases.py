@@ -18,7 +18,7 @@ from __future__ import annotations
 
 import math
 import time
-from dataclasses import dataclass, field
+from dataclasses import dataclass, field, replace
 from importlib import resources
 from pathlib import Path
 
@@ -80,8 +80,6 @@ class Case:
 
     def with_options(self, **changes) -> Case:
         """A copy with some fields replaced (e.g. a shorter duration for a quick run)."""
-        from dataclasses import replace
-
         return replace(self, **changes)
 
 

@@ -109,21 +109,16 @@ def leg_layout(leg):
 
 
 @njit(cache=True, inline="always")
-def leg_elastic(leg, lay, travel):
-    """Spring + bump stop + rebound stop force [N] of a packed SuspensionLeg at travel [m]."""
-    f = packed_force(leg, lay[3], lay[0] + travel)
-    pb = travel - lay[1]
-    if pb > 0.0:
-        f += _stop_force(leg, lay[5], pb)
-    pr = -travel - lay[2]
-    if pr > 0.0:
-        f -= _stop_force(leg, lay[6], pr)
-    return f
-
-
-@njit(cache=True, inline="always")
-def leg_damper(leg, lay, velocity):
-    return packed_force(leg, lay[4], velocity)
+def leg_forces(leg, lay, travel, velocity):
+    """(elastic, damper) force [N] of a packed SuspensionLeg at travel [m] and travel velocity [m/s]: spring
+    plus bump and rebound stops, and the damper. Written flat, with the stops out of line: nesting small
+    inlined helpers here made the RK4 loops about 2x slower (measured)."""
+    e = packed_force(leg, lay[3], lay[0] + travel)
+    if travel > lay[1]:
+        e += _stop_force(leg, lay[5], travel - lay[1])
+    if -travel > lay[2]:
+        e -= _stop_force(leg, lay[6], -travel - lay[2])
+    return e, packed_force(leg, lay[4], velocity)
 
 
 @njit(cache=True)
@@ -139,7 +134,8 @@ def leg_force_array(leg, travel, velocity):
     lay = leg_layout(leg)
     out = np.empty(travel.size)
     for i in range(travel.size):
-        out[i] = leg_elastic(leg, lay, travel[i]) + leg_damper(leg, lay, velocity[i])
+        e, d = leg_forces(leg, lay, travel[i], velocity[i])
+        out[i] = e + d
     return out
 
 
@@ -149,13 +145,8 @@ def leg_force_array(leg, travel, velocity):
 
 @njit(cache=True)
 def _qc_acc(leg, lay, ms, mu, kt, ct, liftoff, s0, d0, fs0, zs, zu, vs, vu, zr, zrd):
-    # leg force written out (not via leg_elastic): one level of inlining compiles to ~2x faster code
-    tr = s0 + zu - zs
-    fs = packed_force(leg, lay[3], lay[0] + tr) + packed_force(leg, lay[4], vu - vs)
-    if tr > lay[1]:
-        fs += _stop_force(leg, lay[5], tr - lay[1])
-    if -tr > lay[2]:
-        fs -= _stop_force(leg, lay[6], -tr - lay[2])
+    e, d = leg_forces(leg, lay, s0 + zu - zs, vu - vs)
+    fs = e + d
     ft = kt * (d0 + zr - zu) + ct * (zrd - vu)
     if liftoff and ft < 0.0:
         ft = 0.0
@@ -172,7 +163,7 @@ def quarter_car_rk4(leg, qp, dt, zr, zrd, x0, out):
     liftoff = qp[4] != 0.0
     s0, d0 = qp[5], qp[6]
     lay = leg_layout(leg)
-    fs0 = leg_elastic(leg, lay, s0)
+    fs0 = leg_forces(leg, lay, s0, 0.0)[0]
     n = (zr.size - 1) // 2
     zs, zu, vs, vu = x0[0], x0[1], x0[2], x0[3]
     h = 0.5 * dt
@@ -216,18 +207,6 @@ def quarter_car_rk4(leg, qp, dt, zr, zrd, x0, out):
 # (y_* are half-tracks [m]; phi positive lifts the left side).
 
 @njit(cache=True, inline="always")
-def _leg_force_flat(leg, lay, travel, velocity):
-    """Elastic and damper force of a leg, written out for the RK4 loops (one level of inlining compiles to
-    about 2x faster code than nesting leg_elastic/leg_damper; measured)."""
-    e = packed_force(leg, lay[3], lay[0] + travel)
-    if travel > lay[1]:
-        e += _stop_force(leg, lay[5], travel - lay[1])
-    if -travel > lay[2]:
-        e -= _stop_force(leg, lay[6], -travel - lay[2])
-    return e, packed_force(leg, lay[4], velocity)
-
-
-@njit(cache=True, inline="always")
 def _hc_acc(legL, layL, legR, layR, c, fs0, zs, ps, zu, pu, vzs, vps, vzu, vpu, zl, zld, zrr, zrrd):
     """Accelerations and forces of the half car; c = (m_s, I_s, m_u, I_u, k_t, c_t, liftoff, y_s, y_d,
     y_t, k_arb, travel0, tyre deflection0)."""
@@ -238,8 +217,8 @@ def _hc_acc(legL, layL, legR, layR, c, fs0, zs, ps, zu, pu, vzs, vps, vzu, vpu, 
     wL = (vzu + yd * vpu) - (vzs + yd * vps)
     wR = (vzu - yd * vpu) - (vzs - yd * vps)
     farb = karb * (sL - sR)
-    eL, dL = _leg_force_flat(legL, layL, sL, wL)
-    eR, dR = _leg_force_flat(legR, layR, sR, wR)
+    eL, dL = leg_forces(legL, layL, sL, wL)
+    eR, dR = leg_forces(legR, layR, sR, wR)
     eL += farb
     eR -= farb
     # tyres (eq. 11-12) at the wheel track
@@ -265,7 +244,7 @@ def half_car_rk4(legL, legR, hp, dt, zl, zld, zrr, zrrd, x0, out):
     layL = leg_layout(legL)
     layR = leg_layout(legR)
     c = (hp[0], hp[1], hp[2], hp[3], hp[4], hp[5], hp[6] != 0.0, hp[7], hp[8], hp[9], hp[10], hp[11], hp[12])
-    fs0 = leg_elastic(legL, layL, hp[11])
+    fs0 = leg_forces(legL, layL, hp[11], 0.0)[0]
     n = (zl.size - 1) // 2
     z0, z1, z2, z3, v0, v1, v2, v3 = x0[0], x0[1], x0[2], x0[3], x0[4], x0[5], x0[6], x0[7]
     h = 0.5 * dt

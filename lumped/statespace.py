@@ -72,12 +72,6 @@ class StateSpace:
     def eigenvalues(self) -> np.ndarray:
         return np.linalg.eigvals(self.A)
 
-    def natural_frequencies(self) -> np.ndarray:
-        """Undamped natural frequencies are not defined by A alone; this returns |lambda| / 2pi [Hz] of
-        the eigenvalues with positive imaginary part (damped systems: close to the natural frequencies)."""
-        ev = self.eigenvalues
-        return np.sort(np.abs(ev[ev.imag > 0])) / (2 * np.pi)
-
 
 def rk4_stable_dt(A: np.ndarray) -> float:
     """Largest RK4 step [s] with margin for x' = A x."""

@@ -17,26 +17,9 @@ import numpy as np
 
 from lumped.cases import CaseResult, Landscape, landscape, load_case, run_case
 from lumped.provenance import software_version
+from pipeline.plain import jsonable
 
 RESULT_SCHEMA = "suspopt.case-result/1"
-
-
-def _jsonable(obj):
-    """Plain JSON types; non-finite floats become None (JSON has no NaN)."""
-    if isinstance(obj, dict):
-        return {str(k): _jsonable(v) for k, v in obj.items()}
-    if isinstance(obj, (list, tuple)):
-        return [_jsonable(v) for v in obj]
-    if isinstance(obj, np.ndarray):
-        return _jsonable(obj.tolist())
-    if isinstance(obj, (np.floating, float)):
-        v = float(obj)
-        return v if math.isfinite(v) else None
-    if isinstance(obj, (np.integer,)):
-        return int(obj)
-    if isinstance(obj, (np.bool_,)):
-        return bool(obj)
-    return obj
 
 
 def landscape_summary(land: Landscape) -> dict:
@@ -53,7 +36,7 @@ def result_document(result: CaseResult, land: Landscape | None = None, figures=(
     if land is not None:
         doc["landscape"] = landscape_summary(land)
     doc["figures"] = [str(Path(f).name) for f in figures]
-    return _jsonable(doc)
+    return jsonable(doc)
 
 
 def write_json(path: Path, doc: dict) -> None:

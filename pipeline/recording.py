@@ -57,7 +57,6 @@ from __future__ import annotations
 
 import io
 import json
-import math
 from collections.abc import Mapping
 from dataclasses import dataclass, field
 from datetime import UTC, datetime
@@ -75,6 +74,7 @@ from mcap.writer import CompressionType, Writer
 from fullcar_bullet.record import SIGNALS, WHEELS, RecordBlock, RunHeader, RunRecord
 from lumped.errors import DataFileError
 from lumped.provenance import provenance
+from pipeline.plain import jsonable
 
 FORMAT = "suspopt.recording/1"
 
@@ -117,26 +117,10 @@ def sim_time_ns(t) -> np.ndarray:
 # JSON helpers
 
 
-def _jsonable(obj):
-    """Plain-JSON version of run metadata and summaries: numpy scalars and arrays become Python numbers and
-    lists, tuples become lists, non-finite floats become None (JSON has no NaN)."""
-    if isinstance(obj, Mapping):
-        return {str(k): _jsonable(v) for k, v in obj.items()}
-    if isinstance(obj, np.ndarray):
-        return _jsonable(obj.tolist())
-    if isinstance(obj, (list, tuple)):
-        return [_jsonable(v) for v in obj]
-    if isinstance(obj, np.generic):
-        return _jsonable(obj.item())
-    if isinstance(obj, float) and not math.isfinite(obj):
-        return None
-    return obj
-
-
 def _dumps(obj) -> bytes:
     # Python's json writes floats with repr, which round-trips exactly; objects JSON does not know (a Path,
     # an enum) are stored as their text
-    return json.dumps(_jsonable(obj), allow_nan=False, separators=(",", ":"), default=str).encode()
+    return json.dumps(jsonable(obj), allow_nan=False, separators=(",", ":"), default=str).encode()
 
 
 def _number(description: str) -> dict:

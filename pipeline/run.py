@@ -30,7 +30,8 @@ from lumped.provenance import provenance
 from lumped.suspension_set import AxleSetting, SuspensionSet
 
 from .config import RunConfig, load_config
-from .optimise import _jsonable, optimise_case, write_json
+from .optimise import optimise_case, write_json
+from .plain import jsonable
 
 SUMMARY_SCHEMA = "suspopt.run-summary/1"
 # metrics of a verification run that the summary and the report compare (keys of RunRecord.summary)
@@ -67,7 +68,7 @@ def _verify_task(task: dict) -> dict:
         record = run_manoeuvre(task["manoeuvre"], suspension, vehicle=vehicle, dt=task["dt"], recorder=rec,
                                shorten=task["shorten"] if task["shorten"] < 1.0 else None, seed=task["seed"])
     simulated = float(record.t[-1] - record.t[0]) if record.t.size else 0.0
-    return {"manoeuvre": task["manoeuvre"], "set": task["set"]["name"], "summary": _jsonable(record.summary),
+    return {"manoeuvre": task["manoeuvre"], "set": task["set"]["name"], "summary": jsonable(record.summary),
             "mcap": task["mcap"], "wall_time_s": time.perf_counter() - t0, "simulated_s": simulated}
 
 
@@ -80,7 +81,7 @@ class _State:
         prov = provenance()
         self.doc = {"schema": SUMMARY_SCHEMA, "status": "running", "software_version": prov["software_version"],
                     "git_commit": prov["git_commit"], "git_dirty": prov["git_dirty"],
-                    "config": _jsonable(config.raw), "config_source": config.source,
+                    "config": jsonable(config.raw), "config_source": config.source,
                     "cases": {}, "sets": {}, "verification": {}, "comparison": {},
                     "outputs": {"figures": [], "rrd": [], "mcap": [], "report": None}, "missing": [],
                     "timings_s": {}, "error": None}

@@ -1,6 +1,5 @@
 """The vehicle description: strict loading, provenance, derived quantities, bad input."""
 
-import math
 import re
 import shutil
 from pathlib import Path
@@ -119,13 +118,19 @@ def test_missing_file():
         load_vehicle("/nonexistent/vehicle.toml")
 
 
-def test_numbers_are_not_retyped_in_the_code():
-    # the shipped vehicle's characteristic numbers appear only in the data file
+def test_numbers_are_not_retyped_in_the_code(vehicle):
+    # characteristic numbers of the shipped vehicle appear in its data file and nowhere in the code
     root = Path(__file__).resolve().parents[1]
-    numbers = {"27000", "31000", "2100.0", "240000", "2.664", "1.795"}
+    values = (vehicle.geometry.wheelbase, vehicle.geometry.overall_width, vehicle.front.spring.coefficient,
+              vehicle.rear.spring.coefficient, vehicle.front.damper.coefficient, vehicle.tyre.vertical_stiffness)
+    data = (DATA / "transit_connect.toml").read_text()
+    numbers = set()
+    for v in values:
+        text = f"{v:g}" if v < 100 else f"{v:.1f}"
+        assert text in data, text
+        numbers.add(text.removesuffix(".0") if v >= 100 else text)
     for pkg in ("lumped", "fullcar_bullet", "pipeline"):
         for src in (root / pkg).rglob("*.py"):
-            text = src.read_text()
+            code = src.read_text()
             for n in numbers:
-                assert not re.search(rf"(?<![\d.]){re.escape(n)}(?![\d])", text), (src, n)
-    assert math.isfinite(load_vehicle().geometry.wheelbase)
+                assert not re.search(rf"(?<![\d.]){re.escape(n)}(?![\d])", code), (src, n)
