@@ -33,6 +33,7 @@ from pathlib import Path
 import numpy as np
 import pybullet as pb
 
+from lumped.signals import fit_sine
 from lumped.suspension_set import SuspensionSet
 from lumped.vehicle import Vehicle
 
@@ -59,15 +60,6 @@ class RigResponse:
     frequency: float
     amplitude: float
     gains: dict[str, complex]
-
-
-def fit_sine(t: np.ndarray, y: np.ndarray, frequency: float) -> complex:
-    """Least-squares fit of y = a sin(wt) + b cos(wt) + c at ``frequency`` [Hz]; returns a + j b, the complex
-    amplitude relative to sin(wt) (its modulus is the amplitude, its argument the phase lead)."""
-    w = 2.0 * math.pi * frequency
-    basis = np.column_stack([np.sin(w * t), np.cos(w * t), np.ones_like(t)])
-    a, b, _ = np.linalg.lstsq(basis, y, rcond=None)[0]
-    return complex(a, b)
 
 
 def _input(t: float, amplitude: float, frequency: float) -> tuple[float, float]:

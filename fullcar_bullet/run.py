@@ -19,6 +19,7 @@ import numpy as np
 
 from lumped.errors import SimulationError, SuspoptError
 from lumped.provenance import git_state, software_version
+from lumped.signals import lstsq_exact
 from lumped.suspension_set import SuspensionSet
 from lumped.vehicle import GRAVITY, Vehicle, load_vehicle
 
@@ -344,9 +345,8 @@ def _fit_gradient(ay: np.ndarray, y: np.ndarray) -> tuple[float, float]:
     """(slope of a straight-line fit with intercept -- the ISO regression over the linear range --, slope at
     a_y = 0 of a quadratic y = c1 a_y + c2 a_y^2 through the origin: the model is left/right symmetric, so
     roll angle and understeer angle vanish at a_y = 0)."""
-    lin = np.polyfit(ay, y, 1)
-    basis = np.column_stack([ay, ay * ay])
-    slope0 = np.linalg.lstsq(basis, y, rcond=None)[0][0] if ay.size >= 3 else lin[0]
+    lin = lstsq_exact([ay, np.ones_like(ay)], y)
+    slope0 = lstsq_exact([ay, ay * ay], y)[0] if ay.size >= 3 else lin[0]
     return float(lin[0]), float(slope0)
 
 
@@ -502,7 +502,7 @@ def _run_sis(ctx: _Context, direction: str) -> tuple[float, dict]:
         raise SimulationError(f"SIS {direction}: the van did not reach {s['fit_ay_max_g']} g with "
                               f"{s['max_handwheel_deg']} deg of handwheel; no handwheel angle at "
                               f"{s['target_ay_g']} g can be fitted")
-    slope, icept = np.polyfit(d[w, 1], d[w, 0], 1)
+    slope, icept = lstsq_exact([d[w, 1], np.ones(int(w.sum()))], d[w, 0])
     hw_target = float(slope * s["target_ay_g"] * g + icept)
     return hw_target, {f"sis_{direction}_handwheel_at_target": hw_target}
 

@@ -394,7 +394,10 @@ def _fit_branch(v: np.ndarray, f: np.ndarray) -> ExpBranch:
         return (a * np.exp(-k * u) + b * np.exp(q * u)) * u - g
 
     best = None
-    slope0 = float(np.polyfit(u, g, 1)[0])
+    # starting coefficient: the least-squares slope through the origin. It is summed exactly (math.fsum)
+    # rather than taken from np.polyfit: LAPACK's result depended on the alignment of its workspace, so
+    # the start point, and through the fit every later result, differed in the last bits between processes.
+    slope0 = math.fsum(u * g) / math.fsum(u * u)
     with np.errstate(over="ignore", invalid="ignore"):  # wild trial steps of LM are rejected anyway
         for k0 in (-5.0, -1.0, 1.0, 5.0):
             for q0 in (-5.0, -1.0, 1.0, 5.0):

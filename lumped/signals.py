@@ -7,15 +7,19 @@
 * :func:`as_signal` validates a measured/simulated signal (finite, non-empty, float64).
 * :func:`rms` is the plain root mean square.
 * :func:`schroeder_phases` gives low-crest-factor multisine phases (roads and frequency responses).
+* :func:`lstsq_exact` is a small linear least-squares fit that gives the same bits in every process;
+  :func:`fit_sine` uses it for the complex amplitude of a steady sine.
 
 Times are in seconds, rates in hertz. Nothing here knows about vehicles.
 """
 
 from __future__ import annotations
 
+import math
+
 import numpy as np
 
-__all__ = ["as_signal", "cut_transient", "rms", "sampling_rate", "schroeder_phases"]
+__all__ = ["as_signal", "cut_transient", "fit_sine", "lstsq_exact", "rms", "sampling_rate", "schroeder_phases"]
 
 
 def as_signal(x, name: str = "signal", *, min_length: int = 1) -> np.ndarray:
@@ -141,3 +145,46 @@ def schroeder_phases(amplitudes) -> np.ndarray:
     cp = np.concatenate([[0.0], np.cumsum(p)[:-1]])
     cq = np.concatenate([[0.0], np.cumsum(k * p)[:-1]])
     return np.mod(-2.0 * np.pi * (k * cp - cq), 2.0 * np.pi)
+
+
+def lstsq_exact(columns, y) -> list[float]:
+    """Coefficients c minimising |sum_j c_j columns[j] - y|^2, for a few well-conditioned columns.
+
+    The normal equations are summed with :func:`math.fsum` (correctly rounded) and solved by Gaussian
+    elimination with partial pivoting in plain Python, so the result is the same to the last bit in every
+    process. ``np.linalg.lstsq`` and ``np.polyfit`` are not: LAPACK's kernels gave last-bit differences
+    depending on where their workspace happened to be allocated, and a fit that sets a manoeuvre's steering
+    or a damper's coefficients then made two runs of the same job differ. Use it only for small, well-posed
+    fits (a handful of columns): the normal equations square the condition number.
+    """
+    cols = [np.asarray(c, dtype=float).ravel() for c in columns]
+    yv = np.asarray(y, dtype=float).ravel()
+    m = len(cols)
+    if m == 0 or any(c.size != yv.size for c in cols) or yv.size < m:
+        raise ValueError(f"lstsq_exact needs 1 or more columns as long as y and at least as many points as "
+                         f"columns; got {m} columns for {yv.size} points")
+    if not (np.all(np.isfinite(yv)) and all(np.all(np.isfinite(c)) for c in cols)):
+        raise ValueError("lstsq_exact: the data contain NaN or infinite values")
+    a = [[math.fsum(ci * cj) for cj in cols] + [math.fsum(ci * yv)] for ci in cols]
+    for k in range(m):
+        p = max(range(k, m), key=lambda r: abs(a[r][k]))
+        if a[p][k] == 0.0:
+            raise ValueError("lstsq_exact: the columns are linearly dependent")
+        a[k], a[p] = a[p], a[k]
+        for r in range(k + 1, m):
+            f = a[r][k] / a[k][k]
+            a[r] = [x - f * xk for x, xk in zip(a[r], a[k])]
+    c = [0.0] * m
+    for k in reversed(range(m)):
+        c[k] = (a[k][m] - math.fsum(a[k][j] * c[j] for j in range(k + 1, m))) / a[k][k]
+    return c
+
+
+def fit_sine(t, y, frequency: float) -> complex:
+    """Least-squares fit of y = a sin(wt) + b cos(wt) + c at ``frequency`` [Hz] over times ``t`` [s];
+    returns a + j b, the complex amplitude relative to sin(wt) (its modulus is the amplitude in the unit of
+    ``y``, its argument the phase lead [rad])."""
+    w = 2.0 * math.pi * frequency
+    tv = np.asarray(t, dtype=float)
+    a, b, _ = lstsq_exact([np.sin(w * tv), np.cos(w * tv), np.ones_like(tv)], y)
+    return complex(a, b)

@@ -68,8 +68,9 @@ def test_rig_resonance_is_the_half_cars(rig_responses, vehicle):
 
 def test_rig_follows_a_nonlinear_damper_like_the_half_car(vehicle):
     """Nonlinear rear damper (the paper's exp fit): the time-domain half car (RK4) and the rig agree too."""
-    from fullcar_bullet.rig import HalfCarRig, fit_sine, measurement_window
+    from fullcar_bullet.rig import HalfCarRig, measurement_window
     from lumped import inputs
+    from lumped.signals import fit_sine
 
     susp = SuspensionSet("nonlinear damper", rear=AxleSetting(damper="nonlinear"))
     p = _half_car(vehicle, susp)

@@ -93,32 +93,23 @@ def test_quick_run_writes_every_output(quick_run):
     assert sum(r.startswith("data:image/png") for r in parser.refs) >= 5
 
 
-def _difference(a, b, rel: float, path: str = "", atol: float = 0.0) -> str | None:
-    """Path of the first difference: structure, non-floats, or floats beyond ``rel`` relative and ``atol``
-    absolute (None: none)."""
+def _difference(a, b, path: str = "") -> str | None:
+    """Path of the first difference between two JSON documents, exact to the last bit (None: none)."""
     if isinstance(a, dict) and isinstance(b, dict):
         if a.keys() != b.keys():
             return f"{path}: keys {sorted(a)} != {sorted(b)}"
-        return next((d for k in a if (d := _difference(a[k], b[k], rel, f"{path}/{k}", atol))), None)
+        return next((d for k in a if (d := _difference(a[k], b[k], f"{path}/{k}"))), None)
     if isinstance(a, list) and isinstance(b, list):
         if len(a) != len(b):
             return f"{path}: lengths {len(a)} != {len(b)}"
-        return next((d for i, (x, y) in enumerate(zip(a, b)) if (d := _difference(x, y, rel, f"{path}[{i}]", atol))),
-                    None)
-    if isinstance(a, float) and isinstance(b, float):
-        return None if abs(a - b) <= max(rel * max(abs(a), abs(b)), atol) else f"{path}: {a!r} != {b!r}"
+        return next((d for i, (x, y) in enumerate(zip(a, b)) if (d := _difference(x, y, f"{path}[{i}]"))), None)
     return None if a == b else f"{path}: {a!r} != {b!r}"
 
 
 def test_rerun_gives_identical_numbers(quick_run, tmp_path):
-    """The lumped optimisation part is bit-identical. The full-car runs happen in fresh worker processes,
-    and there an open defect shows: in about one run in five the same run_manoeuvre call with the same
-    inputs ends a few 1e-11 (relative) away, depending on the process's memory layout (reproduced by
-    allocating different amounts before the run; inputs, racing line and an open-loop Bullet model without
-    the force laws were checked bit-identical; the source in the per-step force loop is not found yet). So
-    the verification numbers are compared to 1e-9 relative (their comparisons, ratios - 1, to 1e-9 absolute),
-    which such a last-bit divergence stays far inside and any real change of the physics or the
-    configuration does not."""
+    """Every number of summary.json is the same to the last bit on a re-run, apart from wall times and
+    output paths. The full-car runs happen in fresh worker processes, so this also checks that nothing
+    depends on a process's memory layout (LAPACK-based fits did: see lumped.signals.lstsq_exact)."""
     out, doc, cfg = quick_run
     doc2 = run_pipeline(cfg, tmp_path / "again", progress=False)
 
@@ -133,10 +124,8 @@ def test_rerun_gives_identical_numbers(quick_run, tmp_path):
         return d
 
     a, b = numbers(doc), numbers(doc2)
-    # comparisons are ratios - 1, so they are compared absolutely (1e-9 of the ratio)
-    for key, rel, atol in (("cases", 0.0, 0.0), ("sets", 0.0, 0.0), ("verification", 1e-9, 0.0),
-                           ("comparison", 0.0, 1e-9), ("findings", 0.0, 0.0)):
-        diff = _difference(a[key], b[key], rel, key, atol)
+    for key in ("cases", "sets", "verification", "comparison", "findings"):
+        diff = _difference(a[key], b[key], key)
         assert diff is None, diff
 
 
