@@ -143,7 +143,7 @@ def leg_force_array(leg, travel, velocity):
 # Quarter car (paper eq. 1-4), states relative to static equilibrium.
 # qp = [m_s, m_u, k_t, c_t, liftoff, travel0, tyre_deflection0]
 
-@njit(cache=True)
+@njit(cache=True, inline="always")
 def _qc_acc(leg, lay, ms, mu, kt, ct, liftoff, s0, d0, fs0, zs, zu, vs, vu, zr, zrd):
     e, d = leg_forces(leg, lay, s0 + zu - zs, vu - vs)
     fs = e + d
