@@ -228,7 +228,7 @@ class Table(_Scaled):
         indexed directly instead of by bisection (same interpolant, fewer branches)."""
         n = len(self.x)
         h = np.diff(self.x)
-        inv_h = 1.0 / h[0] if np.allclose(h, h[0], rtol=1e-12, atol=0.0) else 0.0
+        inv_h = 1.0 / h[0] if float(np.max(np.abs(h - h[0]))) <= 1e-12 * h[0] else 0.0
         return np.array(self._header(KIND_TABLE) + [float(n), inv_h] + list(self.x) + list(self.f)
                         + list(self._d))
 
@@ -351,7 +351,7 @@ def _exp_table(c: ExpBranch, e: ExpBranch, v_min: float, v_max: float) -> np.nda
     ve = np.linspace(v_min, 0.0, n + 1)
     vc = np.linspace(0.0, v_max, n + 1)
     out = np.concatenate([[float(n), v_min, v_max, n / -v_min, n / v_max,
-                           e.force(v_min), e.slope(v_min), c.force(v_max), c.slope(v_max)],
+                           e.force(v_min), e.slope(v_min), c.force(v_max), c.slope(v_max), -v_min / n, v_max / n],
                           [e.force(v) for v in ve], [e.slope(v) for v in ve], [c.force(v) for v in vc],
                           [c.slope(v) for v in vc]])
     out.flags.writeable = False
@@ -650,7 +650,15 @@ class SuspensionLeg:
 
     def pack(self) -> np.ndarray:
         """Flat array for the compiled kernels: [design_deflection, bump_clearance, rebound_clearance,
-        offsets (4), spring, damper, bump shape, rebound shape]."""
+        offsets (4), spring, damper, bump shape, rebound shape]. Built once per leg (the leg is immutable;
+        the step-size check and the simulation both need it): callers must not modify it."""
+        cached = self.__dict__.get("_packed")
+        if cached is None:
+            cached = self._pack()
+            object.__setattr__(self, "_packed", cached)
+        return cached
+
+    def _pack(self) -> np.ndarray:
         parts = [self.spring.pack(), self.damper.pack(), self.bump_stop.shape.pack(),
                  self.rebound_stop.shape.pack()]
         head = 7

@@ -263,11 +263,12 @@ def _response(p: HalfCarParams, left: TrackInput, right: TrackInput, out: np.nda
     for i, name in enumerate(("a_s", "alpha_s", "a_u", "alpha_u", "F_susp_L", "F_susp_R", "F_tyre_L",
                               "F_tyre_R")):
         sig[name] = out[8 + i]
-    sig["travel_L"] = s0 + (zu + ys * pu) - (zs + ys * ps)
-    sig["travel_R"] = s0 + (zu - ys * pu) - (zs - ys * ps)
-    sig["in_contact_L"] = (sig["F_tyre_L"] > 0.0).astype(float)
-    sig["in_contact_R"] = (sig["F_tyre_R"] > 0.0).astype(float)
-    return TimeResponse(left.t, sig, UNITS, _info(p))
+    # derived signals on first access (an objective rarely needs them)
+    lazy = {"travel_L": lambda: s0 + (zu + ys * pu) - (zs + ys * ps),
+            "travel_R": lambda: s0 + (zu - ys * pu) - (zs - ys * ps),
+            "in_contact_L": lambda: (out[14] > 0.0).astype(float),
+            "in_contact_R": lambda: (out[15] > 0.0).astype(float)}
+    return TimeResponse(left.t, sig, UNITS, _info(p), lazy)
 
 
 def _output_map(p: HalfCarParams, ss: StateSpace):

@@ -60,14 +60,14 @@ def packed_force(buf, off, x):
                     hi = mid
         x0 = buf[xs + lo]
         h = buf[xs + lo + 1] - x0
-        t = (x - x0) / h
+        t = (x - x0) * inv_h if inv_h > 0.0 else (x - x0) / h
         t2 = t * t
         t3 = t2 * t
         return s * ((2.0 * t3 - 3.0 * t2 + 1.0) * buf[fs + lo] + (t3 - 2.0 * t2 + t) * h * buf[ds + lo]
                     + (-2.0 * t3 + 3.0 * t2) * buf[fs + lo + 1] + (t3 - t2) * h * buf[ds + lo + 1])
     if kind == _KE:
         # tabulated exp damper (ExpDamper.pack): [n, v_min, v_max, n/|v_min|, n/v_max, F(v_min), F'(v_min),
-        # F(v_max), F'(v_max), F_ext (n+1), D_ext (n+1), F_comp (n+1), D_comp (n+1)]
+        # F(v_max), F'(v_max), |v_min|/n, v_max/n, F_ext (n+1), D_ext (n+1), F_comp (n+1), D_comp (n+1)]
         p = off + 3
         n = int(buf[p])
         if x >= 0.0:
@@ -75,15 +75,15 @@ def packed_force(buf, off, x):
             if x >= vmax:
                 return s * (buf[p + 7] + buf[p + 8] * (x - vmax))
             u = x * buf[p + 4]
-            fo = p + 9 + 2 * (n + 1)
-            h = vmax / n
+            fo = p + 11 + 2 * (n + 1)
+            h = buf[p + 10]
         else:
             vmin = buf[p + 1]
             if x <= vmin:
                 return s * (buf[p + 5] + buf[p + 6] * (x - vmin))
             u = (x - vmin) * buf[p + 3]
-            fo = p + 9
-            h = -vmin / n
+            fo = p + 11
+            h = buf[p + 9]
         i = min(int(u), n - 1)
         t = u - i
         t2 = t * t
@@ -144,14 +144,14 @@ def leg_force_array(leg, travel, velocity):
 # qp = [m_s, m_u, k_t, c_t, liftoff, travel0, tyre_deflection0]
 
 @njit(cache=True, inline="always")
-def _qc_acc(leg, lay, ms, mu, kt, ct, liftoff, s0, d0, fs0, zs, zu, vs, vu, zr, zrd):
+def _qc_acc(leg, lay, ims, imu, kt, ct, liftoff, s0, d0, fs0, zs, zu, vs, vu, zr, zrd):
     e, d = leg_forces(leg, lay, s0 + zu - zs, vu - vs)
     fs = e + d
     ft = kt * (d0 + zr - zu) + ct * (zrd - vu)
     if liftoff and ft < 0.0:
         ft = 0.0
     # static forces subtracted exactly, so a car on a flat road does not move (paper step 1b)
-    return (fs - fs0) / ms, (ft - kt * d0 - (fs - fs0)) / mu, fs, ft
+    return (fs - fs0) * ims, (ft - kt * d0 - (fs - fs0)) * imu, fs, ft
 
 
 @njit(cache=True)
@@ -159,7 +159,7 @@ def quarter_car_rk4(leg, qp, dt, zr, zrd, x0, out):
     """Integrate the quarter car. zr, zrd: road height [m] and rate [m/s] on the half-step grid (2n+1).
     out: (8, n+1) array filled with z_s, z_u, v_s, v_u, a_s, a_u, F_susp, F_tyre. Returns the index of
     the first non-finite sample or -1."""
-    ms, mu, kt, ct = qp[0], qp[1], qp[2], qp[3]
+    ims, imu, kt, ct = 1.0 / qp[0], 1.0 / qp[1], qp[2], qp[3]  # reciprocal masses: multiplies, not divides
     liftoff = qp[4] != 0.0
     s0, d0 = qp[5], qp[6]
     lay = leg_layout(leg)
@@ -169,7 +169,7 @@ def quarter_car_rk4(leg, qp, dt, zr, zrd, x0, out):
     h = 0.5 * dt
     for k in range(n + 1):
         j = 2 * k
-        a1, b1, f1, t1 = _qc_acc(leg, lay, ms, mu, kt, ct, liftoff, s0, d0, fs0, zs, zu, vs, vu, zr[j], zrd[j])
+        a1, b1, f1, t1 = _qc_acc(leg, lay, ims, imu, kt, ct, liftoff, s0, d0, fs0, zs, zu, vs, vu, zr[j], zrd[j])
         out[0, k] = zs
         out[1, k] = zu
         out[2, k] = vs
@@ -182,17 +182,17 @@ def quarter_car_rk4(leg, qp, dt, zr, zrd, x0, out):
             return k
         if k == n:
             break
-        a2, b2, _, _ = _qc_acc(leg, lay, ms, mu, kt, ct, liftoff, s0, d0, fs0, zs + h * vs, zu + h * vu,
+        a2, b2, _, _ = _qc_acc(leg, lay, ims, imu, kt, ct, liftoff, s0, d0, fs0, zs + h * vs, zu + h * vu,
                                vs + h * a1, vu + h * b1, zr[j + 1], zrd[j + 1])
         vs2 = vs + h * a1
         vu2 = vu + h * b1
-        a3, b3, _, _ = _qc_acc(leg, lay, ms, mu, kt, ct, liftoff, s0, d0, fs0, zs + h * vs2, zu + h * vu2,
+        a3, b3, _, _ = _qc_acc(leg, lay, ims, imu, kt, ct, liftoff, s0, d0, fs0, zs + h * vs2, zu + h * vu2,
                                vs + h * a2, vu + h * b2, zr[j + 1], zrd[j + 1])
         vs3 = vs + h * a2
         vu3 = vu + h * b2
         vs4 = vs + dt * a3
         vu4 = vu + dt * b3
-        a4, b4, _, _ = _qc_acc(leg, lay, ms, mu, kt, ct, liftoff, s0, d0, fs0, zs + dt * vs3, zu + dt * vu3,
+        a4, b4, _, _ = _qc_acc(leg, lay, ims, imu, kt, ct, liftoff, s0, d0, fs0, zs + dt * vs3, zu + dt * vu3,
                                vs4, vu4, zr[j + 2], zrd[j + 2])
         zs += dt / 6.0 * (vs + 2.0 * vs2 + 2.0 * vs3 + vs4)
         zu += dt / 6.0 * (vu + 2.0 * vu2 + 2.0 * vu3 + vu4)
@@ -208,9 +208,9 @@ def quarter_car_rk4(leg, qp, dt, zr, zrd, x0, out):
 
 @njit(cache=True, inline="always")
 def _hc_acc(legL, layL, legR, layR, c, fs0, zs, ps, zu, pu, vzs, vps, vzu, vpu, zl, zld, zrr, zrrd):
-    """Accelerations and forces of the half car; c = (m_s, I_s, m_u, I_u, k_t, c_t, liftoff, y_s, y_d,
-    y_t, k_arb, travel0, tyre deflection0)."""
-    ms, Is, mu, Iu, kt, ct, lift, ys, yd, yt, karb, s0, d0 = c
+    """Accelerations and forces of the half car; c = (1/m_s, 1/I_s, 1/m_u, 1/I_u, k_t, c_t, liftoff, y_s,
+    y_d, y_t, k_arb, travel0, tyre deflection0) (reciprocal inertias: multiplies are cheaper than divides)."""
+    ims, iIs, imu, iIu, kt, ct, lift, ys, yd, yt, karb, s0, d0 = c
     # travel at the spring seats and velocity at the damper mounts (eq. 9-10), compression positive
     sL = s0 + (zu + ys * pu) - (zs + ys * ps)
     sR = s0 + (zu - ys * pu) - (zs - ys * ps)
@@ -233,7 +233,7 @@ def _hc_acc(legL, layL, legR, layR, c, fs0, zs, ps, zu, pu, vzs, vps, vzu, vpu, 
     mz = ys * (eL - eR) + yd * (dL - dR)  # roll moment on the body (ARB included in e*)
     tz = tL + tR - 2.0 * kt * d0
     tm = yt * (tL - tR)
-    return (fz / ms, mz / Is, (tz - fz) / mu, (tm - mz) / Iu,
+    return (fz * ims, mz * iIs, (tz - fz) * imu, (tm - mz) * iIu,
             eL + dL, eR + dR, tL, tR)
 
 
@@ -243,7 +243,8 @@ def half_car_rk4(legL, legR, hp, dt, zl, zld, zrr, zrrd, x0, out):
     F_susp_L, F_susp_R, F_tyre_L, F_tyre_R. Returns the index of the first non-finite sample or -1."""
     layL = leg_layout(legL)
     layR = leg_layout(legR)
-    c = (hp[0], hp[1], hp[2], hp[3], hp[4], hp[5], hp[6] != 0.0, hp[7], hp[8], hp[9], hp[10], hp[11], hp[12])
+    c = (1.0 / hp[0], 1.0 / hp[1], 1.0 / hp[2], 1.0 / hp[3], hp[4], hp[5], hp[6] != 0.0, hp[7], hp[8], hp[9], hp[10],
+         hp[11], hp[12])
     fs0 = leg_forces(legL, layL, hp[11], 0.0)[0]
     n = (zl.size - 1) // 2
     z0, z1, z2, z3, v0, v1, v2, v3 = x0[0], x0[1], x0[2], x0[3], x0[4], x0[5], x0[6], x0[7]
@@ -300,14 +301,14 @@ def half_car_rk4(legL, legR, hp, dt, zl, zld, zrr, zrrd, x0, out):
     return -1
 
 
-@njit(cache=True, parallel=True)
+@njit(cache=True, parallel=True, nogil=True)
 def quarter_car_batch(legs, qps, dt, zr, zrd, x0, outs, status):
     """Run many quarter cars (one row of ``legs``/``qps`` each) on the same road, in parallel."""
     for i in prange(legs.shape[0]):
         status[i] = quarter_car_rk4(legs[i], qps[i], dt, zr, zrd, x0, outs[i])
 
 
-@njit(cache=True, parallel=True)
+@njit(cache=True, parallel=True, nogil=True)
 def half_car_batch(legsL, legsR, hps, dt, zl, zld, zrr, zrrd, x0, outs, status):
     """Run many half cars on the same road pair, in parallel."""
     for i in prange(legsL.shape[0]):

@@ -175,12 +175,14 @@ def _response(p: QuarterCarParams, road: TrackInput, out: np.ndarray) -> TimeRes
     """out: (8, n+1) rows z_s, z_u, v_s, v_u, a_s, a_u, F_susp, F_tyre."""
     s0 = p.static_travel
     zs, zu, vs, vu, a_s, a_u, fs, ft = out
-    travel = s0 + zu - zs
     sig = {"z_r": road.z[::2], "zd_r": road.zd[::2], "z_s": zs, "z_u": zu, "v_s": vs, "v_u": vu,
-           "a_s": a_s, "a_u": a_u, "travel": travel, "travel_velocity": vu - vs, "F_susp": fs,
-           "F_tyre": ft, "in_contact": (ft > 0.0).astype(float)}
+           "a_s": a_s, "a_u": a_u, "F_susp": fs, "F_tyre": ft}
+    # derived signals on first access (an objective rarely needs them)
+    lazy = {"travel": lambda: s0 + zu - zs, "travel_velocity": lambda: vu - vs,
+            "in_contact": lambda: (ft > 0.0).astype(float)}
     return TimeResponse(road.t, sig, UNITS, {"model": "quarter_car", "static_travel": s0,
-                                             "static_tyre_force": p.tyre_stiffness * p.static_tyre_deflection})
+                                             "static_tyre_force": p.tyre_stiffness * p.static_tyre_deflection},
+                        lazy)
 
 
 def _output_map(p: QuarterCarParams, ss: StateSpace):
