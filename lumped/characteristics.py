@@ -27,6 +27,7 @@ from bisect import bisect_right
 from dataclasses import dataclass, field, replace
 from functools import lru_cache
 from pathlib import Path
+from typing import ClassVar
 
 import numpy as np
 
@@ -450,45 +451,42 @@ def fit_exp_damper(velocity, force, max_relative_rms: float = 0.02,
 # Stops and anti-roll bar, built from the characteristics above.
 
 @dataclass(frozen=True)
-class BumpStop:
+class _Stop:
+    """A stop that engages when the travel beyond ``clearance`` [m] in its direction is positive; the
+    shape gives the force over that penetration."""
+
+    clearance: float
+    shape: Table | Linear
+    _direction: ClassVar[float]  # +1 bump (compression), -1 rebound (extension)
+    _what: ClassVar[str]
+
+    def __post_init__(self):
+        if not (math.isfinite(self.clearance) and self.clearance >= 0.0):
+            raise ValueError(f"{self._what} clearance must be >= 0 m, got {self.clearance!r}")
+
+    def force(self, travel: float) -> float:
+        p = self._direction * travel - self.clearance
+        return self._direction * self.shape.force(p) if p > 0.0 else 0.0
+
+    def slope(self, travel: float) -> float:
+        p = self._direction * travel - self.clearance
+        return self.shape.slope(p) if p > 0.0 else 0.0
+
+
+class BumpStop(_Stop):
     """Bump stop: engages when the suspension travel from the design ride height exceeds ``clearance`` [m];
     its force is ``shape(travel - clearance)`` (compressive, positive)."""
 
-    clearance: float
-    shape: Table | Linear
-
-    def __post_init__(self):
-        if not (math.isfinite(self.clearance) and self.clearance >= 0.0):
-            raise ValueError(f"bump stop clearance must be >= 0 m, got {self.clearance!r}")
-
-    def force(self, travel: float) -> float:
-        p = travel - self.clearance
-        return self.shape.force(p) if p > 0.0 else 0.0
-
-    def slope(self, travel: float) -> float:
-        p = travel - self.clearance
-        return self.shape.slope(p) if p > 0.0 else 0.0
+    _direction = 1.0
+    _what = "bump stop"
 
 
-@dataclass(frozen=True)
-class ReboundStop:
+class ReboundStop(_Stop):
     """Rebound (droop) stop: engages when the travel is below ``-clearance`` [m]; its force is tensile
     (negative): ``-shape(-travel - clearance)``."""
 
-    clearance: float
-    shape: Table | Linear
-
-    def __post_init__(self):
-        if not (math.isfinite(self.clearance) and self.clearance >= 0.0):
-            raise ValueError(f"rebound stop clearance must be >= 0 m, got {self.clearance!r}")
-
-    def force(self, travel: float) -> float:
-        p = -travel - self.clearance
-        return -self.shape.force(p) if p > 0.0 else 0.0
-
-    def slope(self, travel: float) -> float:
-        p = -travel - self.clearance
-        return self.shape.slope(p) if p > 0.0 else 0.0
+    _direction = -1.0
+    _what = "rebound stop"
 
 
 @dataclass(frozen=True)

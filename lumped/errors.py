@@ -35,3 +35,18 @@ def read_toml(path, what: str = "data") -> dict:
         return tomllib.loads(path.read_text())
     except tomllib.TOMLDecodeError as e:
         raise DataFileError(f"{path}: not valid TOML ({e})") from None
+
+
+def check_parameters(obj, what: str, positive: tuple[str, ...], non_negative: tuple[str, ...] = ()) -> None:
+    """ValueError naming ``what`` and the attribute unless each attribute of ``obj`` in ``positive`` is a
+    positive finite number and each in ``non_negative`` a finite number >= 0 (model parameter checks)."""
+    import math
+
+    for name in positive:
+        v = getattr(obj, name)
+        if not (isinstance(v, (int, float)) and math.isfinite(v) and v > 0.0):
+            raise ValueError(f"{what} {name} must be a positive finite number, got {v!r}")
+    for name in non_negative:
+        v = getattr(obj, name)
+        if not (math.isfinite(v) and v >= 0.0):
+            raise ValueError(f"{what} {name} must be >= 0, got {v!r}")

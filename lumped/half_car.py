@@ -26,7 +26,6 @@ rear anti-roll bar acts between body and axle. Setting them equal and k_arb = 0 
 
 from __future__ import annotations
 
-import math
 from dataclasses import dataclass, replace
 from functools import cached_property, lru_cache
 
@@ -35,7 +34,7 @@ import numpy as np
 from . import kernels
 from .batch import simulate_designs
 from .characteristics import AntiRollBar, SuspensionLeg
-from .errors import SimulationError
+from .errors import SimulationError, check_parameters
 from .inputs import TrackInput
 from .response import TimeResponse
 from .statespace import RK4_STABILITY_LIMIT, StateSpace, check_dt, integrate_linear, output_rows
@@ -71,13 +70,9 @@ class HalfCarParams:
     gravity: float = GRAVITY
 
     def __post_init__(self):
-        for name in ("sprung_mass", "roll_inertia", "axle_mass", "axle_roll_inertia", "tyre_stiffness",
-                     "spring_half_track", "damper_half_track", "tyre_half_track"):
-            v = getattr(self, name)
-            if not (isinstance(v, (int, float)) and math.isfinite(v) and v > 0.0):
-                raise ValueError(f"half car {name} must be a positive finite number, got {v!r}")
-        if not (math.isfinite(self.tyre_damping) and self.tyre_damping >= 0.0):
-            raise ValueError(f"half car tyre_damping must be >= 0, got {self.tyre_damping!r}")
+        check_parameters(self, "half car", ("sprung_mass", "roll_inertia", "axle_mass", "axle_roll_inertia",
+                                            "tyre_stiffness", "spring_half_track", "damper_half_track",
+                                            "tyre_half_track"), ("tyre_damping",))
 
     @classmethod
     def from_vehicle(cls, vehicle: Vehicle, spring: str = "linear", damper: str = "linear",

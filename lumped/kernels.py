@@ -301,14 +301,14 @@ def half_car_rk4(legL, legR, hp, dt, zl, zld, zrr, zrrd, x0, out):
     return -1
 
 
-@njit(cache=True, parallel=True, nogil=True)
+@njit(cache=True, parallel=True)
 def quarter_car_batch(legs, qps, dt, zr, zrd, x0, outs, status):
     """Run many quarter cars (one row of ``legs``/``qps`` each) on the same road, in parallel."""
     for i in prange(legs.shape[0]):
         status[i] = quarter_car_rk4(legs[i], qps[i], dt, zr, zrd, x0, outs[i])
 
 
-@njit(cache=True, parallel=True, nogil=True)
+@njit(cache=True, parallel=True)
 def half_car_batch(legsL, legsR, hps, dt, zl, zld, zrr, zrrd, x0, outs, status):
     """Run many half cars on the same road pair, in parallel."""
     for i in prange(legsL.shape[0]):

@@ -20,7 +20,6 @@ b_s = c, k_s = k, b_u = c_t, k_u = k_t.
 
 from __future__ import annotations
 
-import math
 from dataclasses import dataclass, replace
 from functools import cached_property
 
@@ -29,7 +28,7 @@ import numpy as np
 from . import kernels
 from .batch import simulate_designs
 from .characteristics import SuspensionLeg
-from .errors import SimulationError
+from .errors import SimulationError, check_parameters
 from .inputs import TrackInput
 from .response import TimeResponse
 from .statespace import RK4_STABILITY_LIMIT, StateSpace, check_dt, integrate_linear, output_rows
@@ -56,12 +55,7 @@ class QuarterCarParams:
     gravity: float = GRAVITY
 
     def __post_init__(self):
-        for name in ("sprung_mass", "unsprung_mass", "tyre_stiffness"):
-            v = getattr(self, name)
-            if not (isinstance(v, (int, float)) and math.isfinite(v) and v > 0.0):
-                raise ValueError(f"quarter car {name} must be a positive finite number, got {v!r}")
-        if not (math.isfinite(self.tyre_damping) and self.tyre_damping >= 0.0):
-            raise ValueError(f"quarter car tyre_damping must be >= 0, got {self.tyre_damping!r}")
+        check_parameters(self, "quarter car", ("sprung_mass", "unsprung_mass", "tyre_stiffness"), ("tyre_damping",))
 
     @classmethod
     def from_vehicle(cls, vehicle: Vehicle, spring: str = "linear", damper: str = "linear",

@@ -674,8 +674,25 @@ def _event_length(obj, end: float) -> None:
             raise ValueError(f"length ({obj.length} m) must reach the end of the event at {end} m")
 
 
+class _EventRoad(_Road):
+    """A discrete disturbance: a signed amplitude [m] times a unit shape on the chosen side ("both",
+    "left" or "right"). Subclasses give ``_amplitude`` [m] and ``_shape(x)`` -> (shape, d shape/dx)."""
+
+    side: str
+
+    @property
+    def _amplitude(self) -> float:
+        raise NotImplementedError
+
+    def _height(self, x, track):
+        return _side_gain(self.side, track) * self._amplitude * self._shape(x)[0]
+
+    def _slope(self, x, track):
+        return _side_gain(self.side, track) * self._amplitude * self._shape(x)[1]
+
+
 @dataclass(frozen=True)
-class BumpRoad(_Road):
+class BumpRoad(_EventRoad):
     """Raised-cosine bump z = H (1 - cos(2 pi (x - start) / bump_length)) / 2, optionally with a flat top.
 
     Parameters
@@ -714,15 +731,13 @@ class BumpRoad(_Road):
         half = 0.5 * self.bump_length
         return _plateau(x, self.start, half, self.plateau, half)
 
-    def _height(self, x, track):
-        return _side_gain(self.side, track) * self.bump_height * self._shape(x)[0]
-
-    def _slope(self, x, track):
-        return _side_gain(self.side, track) * self.bump_height * self._shape(x)[1]
+    @property
+    def _amplitude(self) -> float:
+        return self.bump_height
 
 
 @dataclass(frozen=True)
-class PotholeRoad(_Road):
+class PotholeRoad(_EventRoad):
     """Pothole: a depression of ``depth`` with half-cosine edges of ``edge_length`` and a flat bottom.
 
     The road surface is opened over ``pothole_length`` (edges included). The edges are what the point
@@ -770,15 +785,13 @@ class PotholeRoad(_Road):
         e = self.edge_length
         return _plateau(x, self.start, e, self.pothole_length - 2.0 * e, e)
 
-    def _height(self, x, track):
-        return -_side_gain(self.side, track) * self.depth * self._shape(x)[0]
-
-    def _slope(self, x, track):
-        return -_side_gain(self.side, track) * self.depth * self._shape(x)[1]
+    @property
+    def _amplitude(self) -> float:
+        return -self.depth
 
 
 @dataclass(frozen=True)
-class StepRoad(_Road):
+class StepRoad(_EventRoad):
     """Smoothed step: a half-cosine ramp of ``ramp_length`` from 0 to ``step_height`` that stays up to the
     end of the road (and, like every road, is 0 beyond ``length``).
 
@@ -815,11 +828,9 @@ class StepRoad(_Road):
     def _shape(self, x):
         return _plateau(x, self.start, self.ramp_length, math.inf, 0.0)
 
-    def _height(self, x, track):
-        return _side_gain(self.side, track) * self.step_height * self._shape(x)[0]
-
-    def _slope(self, x, track):
-        return _side_gain(self.side, track) * self.step_height * self._shape(x)[1]
+    @property
+    def _amplitude(self) -> float:
+        return self.step_height
 
 
 @dataclass(frozen=True)

@@ -5,7 +5,7 @@ from dataclasses import replace
 
 import numpy as np
 import pytest
-from helpers import steady_sine_gain
+from helpers import assert_same_signals, steady_sine_gain
 
 from lumped import half_car as hc
 from lumped import inputs
@@ -73,16 +73,14 @@ def test_nonlinear_kernel_with_linear_characteristic_reproduces_linear_model(lin
     right = inputs.sine(-0.01, 2.3, 3.0, 1e-3, ramp=0.5)
     ref = hc.simulate(linear, left, right)
     r = hc.simulate(_linear_as_tables(linear), left, right)
-    for name in ref.names:
-        np.testing.assert_allclose(r[name], ref[name], rtol=1e-9, atol=1e-9 * (1 + np.max(np.abs(ref[name]))))
+    assert_same_signals(r, ref, 1e-9, ref.names)
 
 
 def test_linear_fast_path_equals_rk4_kernel(linear):
     left = inputs.sine(0.015, 1.1, 3.0, 1e-3, ramp=0.5)
     right = inputs.sine(-0.01, 2.3, 3.0, 1e-3, ramp=0.5)
     a, b = hc.simulate(linear, left, right), hc.simulate_rk4(linear, left, right)
-    for name in a.names:
-        np.testing.assert_allclose(a[name], b[name], rtol=1e-10, atol=1e-10 * (1 + np.max(np.abs(b[name]))))
+    assert_same_signals(a, b, 1e-10)
 
 
 def test_compiled_kernel_matches_solve_ivp_reference(nonlinear):

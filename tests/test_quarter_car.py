@@ -4,7 +4,7 @@ import math
 
 import numpy as np
 import pytest
-from helpers import steady_sine_gain
+from helpers import assert_same_signals, steady_sine_gain
 
 from lumped import inputs
 from lumped import quarter_car as qc
@@ -101,8 +101,7 @@ def test_nonlinear_kernel_with_linear_characteristic_reproduces_linear_model(lin
 def test_linear_fast_path_equals_rk4_kernel(linear):
     road = inputs.sine(0.01, 3.0, 3.0, 1e-3, ramp=0.5)
     a, b = qc.simulate(linear, road), qc.simulate_rk4(linear, road)
-    for name in a.names:
-        np.testing.assert_allclose(a[name], b[name], rtol=1e-10, atol=1e-10 * (1 + np.max(np.abs(b[name]))))
+    assert_same_signals(a, b, 1e-10)
 
 
 def test_compiled_kernel_matches_solve_ivp_reference(nonlinear):
