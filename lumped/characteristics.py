@@ -225,17 +225,26 @@ class Table(_Scaled):
                 + (-6 * t2 + 6 * t) * fs[i + 1] / h + (3 * t2 - 2 * t) * ds[i + 1])
 
     def pack(self) -> np.ndarray:
-        """[header, n, 1/h (0 if the abscissa is not uniform), x (n), f (n), d (n)]; a uniform table is
-        indexed directly instead of by bisection (same interpolant, fewer branches)."""
-        n = len(self.x)
-        h = np.diff(self.x)
-        inv_h = 1.0 / h[0] if float(np.max(np.abs(h - h[0]))) <= 1e-12 * h[0] else 0.0
-        return np.array(self._header(KIND_TABLE) + [float(n), inv_h] + list(self.x) + list(self.f)
-                        + list(self._d))
+        """[header, n, 1/h (0 if the abscissa is not uniform), f(x_0), f'(x_0), f(x_n-1), f'(x_n-1), x (n),
+        cells (4 (n-1))]: the cubic of :meth:`_base` on each interval as Horner coefficients in the local
+        coordinate t (:func:`hermite_cells`). A uniform table is indexed directly instead of by bisection
+        (same interpolant, fewer branches)."""
+        return np.concatenate([np.array(self._header(KIND_TABLE)), _table_payload(self.x, self.f, self._d)])
 
     def describe(self) -> dict:
         return {"type": "table", "name": self.name, "x": list(self.x), "f": list(self.f),
                 "scale_compression": self.scale_compression, "scale_extension": self.scale_extension}
+
+
+@lru_cache(maxsize=256)
+def _table_payload(x: tuple[float, ...], f: tuple[float, ...], d: tuple[float, ...]) -> np.ndarray:
+    """The scale-free part of :meth:`Table.pack`, cached (rescaled copies of a table share it)."""
+    n = len(x)
+    h = np.diff(x)
+    inv_h = 1.0 / h[0] if float(np.max(np.abs(h - h[0]))) <= 1e-12 * h[0] else 0.0
+    out = np.concatenate([[float(n), inv_h, f[0], d[0], f[-1], d[-1]], x, hermite_cells(np.array(f), np.array(d), h)])
+    out.flags.writeable = False
+    return out
 
 
 @dataclass(frozen=True)
@@ -344,17 +353,31 @@ def _check_monotone_branch(name: str, branch: ExpBranch, lo: float, hi: float) -
                        f"(min slope {min(slopes):.4g} N s/m); the fitted shape cannot be used")
 
 
+def hermite_cells(f: np.ndarray, d: np.ndarray, h) -> np.ndarray:
+    """Cubic Hermite interpolant through values ``f`` and slopes ``d`` at n knots with interval widths ``h``
+    (n - 1, or a scalar), as flat Horner coefficients (c0, c1, c2, c3) per interval: on interval i, with
+    t = (x - x_i) / h_i in [0, 1], F = c0 + t (c1 + t (c2 + t c3)). The same cubic as the basis-function
+    form of :meth:`Table._base` (to rounding); the compiled kernels evaluate it with three multiply-adds
+    instead of about twenty operations (measured +6 % quarter-car and +12 % half-car RK4 runs per second
+    with the exp damper)."""
+    f0, f1 = f[:-1], f[1:]
+    m0, m1 = h * d[:-1], h * d[1:]
+    return np.column_stack([f0, m0, 3.0 * (f1 - f0) - 2.0 * m0 - m1, 2.0 * (f0 - f1) + m0 + m1]).ravel()
+
+
 @lru_cache(maxsize=64)
 def _exp_table(c: ExpBranch, e: ExpBranch, v_min: float, v_max: float) -> np.ndarray:
     """The scale-free payload of :meth:`ExpDamper.pack` (the scale factors go in the header), cached: an
-    optimiser packs the same shape with new scale factors thousands of times."""
+    optimiser packs the same shape with new scale factors thousands of times. Layout: [n, v_min, v_max,
+    n/|v_min|, n/v_max, F(v_min), F'(v_min), F(v_max), F'(v_max), extension cells (4n), compression cells
+    (4n)], the cells as :func:`hermite_cells` of the exact force and slope at n + 1 uniform knots."""
     n = ExpDamper.TABLE_INTERVALS
     ve = np.linspace(v_min, 0.0, n + 1)
     vc = np.linspace(0.0, v_max, n + 1)
+    cells_e = hermite_cells(np.array([e.force(v) for v in ve]), np.array([e.slope(v) for v in ve]), -v_min / n)
+    cells_c = hermite_cells(np.array([c.force(v) for v in vc]), np.array([c.slope(v) for v in vc]), v_max / n)
     out = np.concatenate([[float(n), v_min, v_max, n / -v_min, n / v_max,
-                           e.force(v_min), e.slope(v_min), c.force(v_max), c.slope(v_max), -v_min / n, v_max / n],
-                          [e.force(v) for v in ve], [e.slope(v) for v in ve], [c.force(v) for v in vc],
-                          [c.slope(v) for v in vc]])
+                           e.force(v_min), e.slope(v_min), c.force(v_max), c.slope(v_max)], cells_e, cells_c])
     out.flags.writeable = False
     return out
 

@@ -34,21 +34,22 @@ def packed_force(buf, off, x):
     if kind == _KL:
         return s * buf[off + 3] * x
     if kind == _KT:
-        n = int(buf[off + 3])
-        inv_h = buf[off + 4]
-        xs = off + 5
-        fs = xs + n
-        ds = fs + n
+        # Table.pack: [n, 1/h (0: not uniform), f(x_0), f'(x_0), f(x_n-1), f'(x_n-1), x (n), cells 4(n-1)]
+        p = off + 3
+        n = int(buf[p])
+        inv_h = buf[p + 1]
+        xs = p + 6
         if x <= buf[xs]:
-            return s * (buf[fs] + buf[ds] * (x - buf[xs]))
+            return s * (buf[p + 2] + buf[p + 3] * (x - buf[xs]))
         if x >= buf[xs + n - 1]:
-            return s * (buf[fs + n - 1] + buf[ds + n - 1] * (x - buf[xs + n - 1]))
+            return s * (buf[p + 4] + buf[p + 5] * (x - buf[xs + n - 1]))
         if inv_h > 0.0:  # uniform abscissa: direct index, then guard against rounding at a knot
             lo = min(int((x - buf[xs]) * inv_h), n - 2)
             if x < buf[xs + lo]:
                 lo -= 1
             elif x >= buf[xs + lo + 1] and lo < n - 2:
                 lo += 1
+            t = (x - buf[xs + lo]) * inv_h
         else:
             lo = 0
             hi = n - 1
@@ -58,16 +59,12 @@ def packed_force(buf, off, x):
                     lo = mid
                 else:
                     hi = mid
-        x0 = buf[xs + lo]
-        h = buf[xs + lo + 1] - x0
-        t = (x - x0) * inv_h if inv_h > 0.0 else (x - x0) / h
-        t2 = t * t
-        t3 = t2 * t
-        return s * ((2.0 * t3 - 3.0 * t2 + 1.0) * buf[fs + lo] + (t3 - 2.0 * t2 + t) * h * buf[ds + lo]
-                    + (-2.0 * t3 + 3.0 * t2) * buf[fs + lo + 1] + (t3 - t2) * h * buf[ds + lo + 1])
+            t = (x - buf[xs + lo]) / (buf[xs + lo + 1] - buf[xs + lo])
+        c = xs + n + 4 * lo
+        return s * (buf[c] + t * (buf[c + 1] + t * (buf[c + 2] + t * buf[c + 3])))
     if kind == _KE:
         # tabulated exp damper (ExpDamper.pack): [n, v_min, v_max, n/|v_min|, n/v_max, F(v_min), F'(v_min),
-        # F(v_max), F'(v_max), |v_min|/n, v_max/n, F_ext (n+1), D_ext (n+1), F_comp (n+1), D_comp (n+1)]
+        # F(v_max), F'(v_max), extension cells 4n, compression cells 4n] on uniform velocity grids
         p = off + 3
         n = int(buf[p])
         if x >= 0.0:
@@ -75,26 +72,21 @@ def packed_force(buf, off, x):
             if x >= vmax:
                 return s * (buf[p + 7] + buf[p + 8] * (x - vmax))
             u = x * buf[p + 4]
-            fo = p + 11 + 2 * (n + 1)
-            h = buf[p + 10]
+            fo = p + 9 + 4 * n
         else:
             vmin = buf[p + 1]
             if x <= vmin:
                 return s * (buf[p + 5] + buf[p + 6] * (x - vmin))
             u = (x - vmin) * buf[p + 3]
-            fo = p + 11
-            h = buf[p + 9]
+            fo = p + 9
         i = min(int(u), n - 1)
         t = u - i
-        t2 = t * t
-        t3 = t2 * t
-        do = fo + n + 1
-        return s * ((2.0 * t3 - 3.0 * t2 + 1.0) * buf[fo + i] + (t3 - 2.0 * t2 + t) * h * buf[do + i]
-                    + (-2.0 * t3 + 3.0 * t2) * buf[fo + i + 1] + (t3 - t2) * h * buf[do + i + 1])
+        c = fo + 4 * i
+        return s * (buf[c] + t * (buf[c + 1] + t * (buf[c + 2] + t * buf[c + 3])))
     return 0.0
 
 
-@njit(cache=True, inline="never")
+@njit(cache=True, inline="never", _nrt=False)
 def _stop_force(buf, off, x):
     """Out-of-line evaluation for the rarely engaged stops (keeps the RK4 loop body small)."""
     return packed_force(buf, off, x)
@@ -154,7 +146,7 @@ def _qc_acc(leg, lay, ims, imu, kt, ct, liftoff, s0, d0, fs0, zs, zu, vs, vu, zr
     return (fs - fs0) * ims, (ft - kt * d0 - (fs - fs0)) * imu, fs, ft
 
 
-@njit(cache=True)
+@njit(cache=True, _nrt=False, fastmath={"contract"})
 def quarter_car_rk4(leg, qp, dt, zr, zrd, x0, out):
     """Integrate the quarter car. zr, zrd: road height [m] and rate [m/s] on the half-step grid (2n+1).
     out: (8, n+1) array filled with z_s, z_u, v_s, v_u, a_s, a_u, F_susp, F_tyre. Returns the index of
@@ -237,7 +229,7 @@ def _hc_acc(legL, layL, legR, layR, c, fs0, zs, ps, zu, pu, vzs, vps, vzu, vpu, 
             eL + dL, eR + dR, tL, tR)
 
 
-@njit(cache=True)
+@njit(cache=True, _nrt=False, fastmath={"contract"})
 def half_car_rk4(legL, legR, hp, dt, zl, zld, zrr, zrrd, x0, out):
     """Integrate the half car. out: (16, n+1): z_s, phi_s, z_u, phi_u, their rates, their accelerations,
     F_susp_L, F_susp_R, F_tyre_L, F_tyre_R. Returns the index of the first non-finite sample or -1."""
