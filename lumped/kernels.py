@@ -43,13 +43,10 @@ def packed_force(buf, off, x):
             return s * (buf[p + 2] + buf[p + 3] * (x - buf[xs]))
         if x >= buf[xs + n - 1]:
             return s * (buf[p + 4] + buf[p + 5] * (x - buf[xs + n - 1]))
-        if inv_h > 0.0:  # uniform abscissa: direct index, then guard against rounding at a knot
-            lo = min(int((x - buf[xs]) * inv_h), n - 2)
-            if x < buf[xs + lo]:
-                lo -= 1
-            elif x >= buf[xs + lo + 1] and lo < n - 2:
-                lo += 1
-            t = (x - buf[xs + lo]) * inv_h
+        if inv_h > 0.0:  # uniform abscissa: direct index (a rounding at a knot picks the neighbouring
+            u = (x - buf[xs]) * inv_h  # cell, whose cubic has the same value and slope there: no guard)
+            lo = min(int(u), n - 2)
+            t = u - lo
         else:
             lo = 0
             hi = n - 1
