@@ -10,6 +10,16 @@ half-step grid (2n+1 samples at t = j dt/2) so that the midpoint stages see the 
 interpolation.
 
 Accelerations are recorded from the first RK4 stage, i.e. the exact model derivative at each output time.
+
+Compilation choices, each measured (``benchmarks/lumped_speed.py``):
+
+* The RK4 loops are compiled without numba's reference counting (``_nrt=False``; they allocate nothing).
+  With it, every inlined characteristic look-up called ``NRT_incref``/``NRT_decref`` on the packed array
+  in every stage, and the calls made LLVM spill every live value to the stack: +22 % quarter-car and
+  +47 % half-car runs per second without them.
+* ``fastmath={"contract"}`` only: multiply-adds become FMA instructions (+7-10 %). No reassociation, so a
+  run is still bit-reproducible on a given machine; on a CPU without FMA the last bits differ.
+* Tables and the exp damper are stored as Horner coefficients per cell (``characteristics.hermite_cells``).
 """
 
 from __future__ import annotations
