@@ -356,8 +356,8 @@ def _check_monotone_branch(name: str, branch: ExpBranch, lo: float, hi: float) -
 def hermite_cells(f: np.ndarray, d: np.ndarray, h) -> np.ndarray:
     """Cubic Hermite interpolant through values ``f`` and slopes ``d`` at n knots with interval widths ``h``
     (n - 1, or a scalar), as flat Horner coefficients (c0, c1, c2, c3) per interval: on interval i, with
-    t = (x - x_i) / h_i in [0, 1], F = c0 + t (c1 + t (c2 + t c3)). The same cubic as the basis-function
-    form of :meth:`Table._base` (to rounding); the compiled kernels evaluate it with three multiply-adds
+    t = (x - x_i) / h_i in [0, 1], F = c0 + c1 t + c2 t^2 + c3 t^3. The same cubic as the basis-function
+    form of :meth:`Table._base` (to rounding); the compiled kernels evaluate it with a few multiply-adds
     instead of about twenty operations (measured +6 % quarter-car and +12 % half-car RK4 runs per second
     with the exp damper)."""
     f0, f1 = f[:-1], f[1:]

@@ -19,7 +19,10 @@ Compilation choices, each measured (``benchmarks/lumped_speed.py``):
   +47 % half-car runs per second without them.
 * ``fastmath={"contract"}`` only: multiply-adds become FMA instructions (+7-10 %). No reassociation, so a
   run is still bit-reproducible on a given machine; on a CPU without FMA the last bits differ.
-* Tables and the exp damper are stored as Horner coefficients per cell (``characteristics.hermite_cells``).
+* Tables and the exp damper are stored as polynomial coefficients per cell (``characteristics.hermite_cells``)
+  and evaluated in Estrin's form, (c0 + t c1) + t^2 (c2 + t c3): two multiply-adds deep instead of
+  Horner's three. The quarter car is latency-bound (each stage waits for the damper force of the one
+  before), so this gave +11 % there (the half car, whose two legs overlap, +0-2 %).
 """
 
 from __future__ import annotations
@@ -68,7 +71,7 @@ def packed_force(buf, off, x):
                     hi = mid
             t = (x - buf[xs + lo]) / (buf[xs + lo + 1] - buf[xs + lo])
         c = xs + n + 4 * lo
-        return s * (buf[c] + t * (buf[c + 1] + t * (buf[c + 2] + t * buf[c + 3])))
+        return s * ((buf[c] + t * buf[c + 1]) + (t * t) * (buf[c + 2] + t * buf[c + 3]))  # Estrin
     if kind == _KE:
         # tabulated exp damper (ExpDamper.pack): [n, v_min, v_max, n/|v_min|, n/v_max, F(v_min), F'(v_min),
         # F(v_max), F'(v_max), extension cells 4n, compression cells 4n] on uniform velocity grids
@@ -89,7 +92,7 @@ def packed_force(buf, off, x):
         i = min(int(u), n - 1)
         t = u - i
         c = fo + 4 * i
-        return s * (buf[c] + t * (buf[c + 1] + t * (buf[c + 2] + t * buf[c + 3])))
+        return s * ((buf[c] + t * buf[c + 1]) + (t * t) * (buf[c + 2] + t * buf[c + 3]))  # Estrin
     return 0.0
 
 
@@ -145,12 +148,13 @@ def leg_force_array(leg, travel, velocity):
 @njit(cache=True, inline="always")
 def _qc_acc(leg, lay, ims, imu, kt, ct, liftoff, s0, d0, fs0, zs, zu, vs, vu, zr, zrd):
     e, d = leg_forces(leg, lay, s0 + zu - zs, vu - vs)
-    fs = e + d
     ft = kt * (d0 + zr - zu) + ct * (zrd - vu)
     if liftoff and ft < 0.0:
         ft = 0.0
-    # static forces subtracted exactly, so a car on a flat road does not move (paper step 1b)
-    return (fs - fs0) * ims, (ft - kt * d0 - (fs - fs0)) * imu, fs, ft
+    # static forces subtracted exactly, so a car on a flat road does not move (paper step 1b); the damper
+    # force is added last, as it ends the stage's longest dependency chain (+5 % runs per second)
+    de = e - fs0
+    return (de + d) * ims, ((ft - kt * d0) - de - d) * imu, e + d, ft
 
 
 @njit(cache=True, _nrt=False, fastmath={"contract"})
