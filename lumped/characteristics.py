@@ -226,7 +226,7 @@ class Table(_Scaled):
 
     def pack(self) -> np.ndarray:
         """[header, n, 1/h (0 if the abscissa is not uniform), f(x_0), f'(x_0), f(x_n-1), f'(x_n-1), x (n),
-        cells (4 (n-1))]: the cubic of :meth:`_base` on each interval as Horner coefficients in the local
+        cells (4 (n-1))]: the cubic of :meth:`_base` on each interval as power-basis coefficients in the local
         coordinate t (:func:`hermite_cells`). A uniform table is indexed directly instead of by bisection
         (same interpolant, fewer branches)."""
         return np.concatenate([np.array(self._header(KIND_TABLE)), _table_payload(self.x, self.f, self._d)])
@@ -355,7 +355,7 @@ def _check_monotone_branch(name: str, branch: ExpBranch, lo: float, hi: float) -
 
 def hermite_cells(f: np.ndarray, d: np.ndarray, h) -> np.ndarray:
     """Cubic Hermite interpolant through values ``f`` and slopes ``d`` at n knots with interval widths ``h``
-    (n - 1, or a scalar), as flat Horner coefficients (c0, c1, c2, c3) per interval: on interval i, with
+    (n - 1, or a scalar), as flat power-basis coefficients (c0, c1, c2, c3) per interval: on interval i, with
     t = (x - x_i) / h_i in [0, 1], F = c0 + c1 t + c2 t^2 + c3 t^3. The same cubic as the basis-function
     form of :meth:`Table._base` (to rounding); the compiled kernels evaluate it with a few multiply-adds
     instead of about twenty operations (measured +6 % quarter-car and +12 % half-car RK4 runs per second

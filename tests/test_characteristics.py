@@ -157,3 +157,26 @@ def test_stops_and_bar():
     assert leg.force(0.06, 0.1) == pytest.approx(30000.0 * 0.16 + 1000.0 + 200.0)
     with pytest.raises(ValueError, match="clearance"):
         BumpStop(-0.01, shape)
+
+
+def test_hermite_cells_are_the_hermite_cubic():
+    """The per-cell power-basis coefficients the kernels evaluate give the cubic Hermite interpolant: the
+    knot values and slopes at both ends of every cell, and the basis-function form inside."""
+    from lumped.characteristics import hermite_cells
+
+    rng = np.random.default_rng(3)
+    x = np.cumsum(rng.uniform(0.01, 0.05, 12))
+    f = np.cumsum(rng.uniform(0.0, 500.0, 12))
+    d = rng.uniform(0.0, 2.0e4, 12)
+    h = np.diff(x)
+    c = hermite_cells(f, d, h).reshape(-1, 4)
+    assert c.shape == (11, 4)
+    np.testing.assert_allclose(c.sum(axis=1), f[1:], rtol=1e-13)  # F(t=1)
+    np.testing.assert_allclose(c[:, 0], f[:-1], rtol=0.0)  # F(t=0)
+    np.testing.assert_allclose((c[:, 1] + 2 * c[:, 2] + 3 * c[:, 3]) / h, d[1:], rtol=1e-11)  # F'(t=1)
+    np.testing.assert_allclose(c[:, 1] / h, d[:-1], rtol=1e-13)  # F'(t=0)
+    t = rng.uniform(0.0, 1.0, 11)
+    t2, t3 = t * t, t * t * t
+    basis = ((2 * t3 - 3 * t2 + 1) * f[:-1] + (t3 - 2 * t2 + t) * h * d[:-1] + (-2 * t3 + 3 * t2) * f[1:]
+             + (t3 - t2) * h * d[1:])
+    np.testing.assert_allclose(c[:, 0] + t * c[:, 1] + t2 * c[:, 2] + t3 * c[:, 3], basis, rtol=1e-12)
