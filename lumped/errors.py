@@ -4,6 +4,8 @@ Every user mistake (bad data file, bad argument, a simulation that blows up) rai
 message that names the cause, so the command line can print one line instead of a traceback.
 """
 
+import math
+
 
 class SuspoptError(Exception):
     """Base class of the errors suspopt raises for bad input or failed runs."""
@@ -40,8 +42,6 @@ def read_toml(path, what: str = "data") -> dict:
 def check_parameters(obj, what: str, positive: tuple[str, ...], non_negative: tuple[str, ...] = ()) -> None:
     """ValueError naming ``what`` and the attribute unless each attribute of ``obj`` in ``positive`` is a
     positive finite number and each in ``non_negative`` a finite number >= 0 (model parameter checks)."""
-    import math
-
     for name in positive:
         v = getattr(obj, name)
         if not (isinstance(v, (int, float)) and math.isfinite(v) and v > 0.0):

@@ -71,8 +71,7 @@ def packed_force(buf, off, x):
                     hi = mid
             t = (x - buf[xs + lo]) / (buf[xs + lo + 1] - buf[xs + lo])
         c = xs + n + 4 * lo
-        return s * ((buf[c] + t * buf[c + 1]) + (t * t) * (buf[c + 2] + t * buf[c + 3]))  # Estrin
-    if kind == _KE:
+    elif kind == _KE:
         # tabulated exp damper (ExpDamper.pack): [n, v_min, v_max, n/|v_min|, n/v_max, F(v_min), F'(v_min),
         # F(v_max), F'(v_max), extension cells 4n, compression cells 4n] on uniform velocity grids
         p = off + 3
@@ -92,8 +91,10 @@ def packed_force(buf, off, x):
         i = min(int(u), n - 1)
         t = u - i
         c = fo + 4 * i
-        return s * ((buf[c] + t * buf[c + 1]) + (t * t) * (buf[c + 2] + t * buf[c + 3]))  # Estrin
-    return 0.0
+    else:
+        return 0.0
+    # the cell's cubic (characteristics.hermite_cells) at local coordinate t, in Estrin's form
+    return s * ((buf[c] + t * buf[c + 1]) + (t * t) * (buf[c + 2] + t * buf[c + 3]))
 
 
 @njit(cache=True, inline="never", _nrt=False)
