@@ -39,8 +39,6 @@ KIND_LINEAR = 1.0
 KIND_TABLE = 2.0
 KIND_EXP = 3.0
 
-_HEADER = 3  # kind, scale_compression, scale_extension
-
 
 def _check_scale(compression: float, extension: float) -> None:
     for name, value in (("compression", compression), ("extension", extension)):
@@ -84,8 +82,11 @@ class _Scaled:
         x = np.asarray(x, dtype=float)
         return np.vectorize(self.force, otypes=[float])(x)
 
-    def _header(self, kind: float) -> list[float]:
-        return [kind, self.scale_compression, self.scale_extension]
+    def _scaled_sides(self, block: np.ndarray) -> list[np.ndarray]:
+        """``block`` (a scale-free packed payload) times the compression and the extension factor: the
+        packed forms carry the eq. 25 scaling in their coefficients, so the kernels do not multiply by it
+        (one multiply off the quarter car's critical dependency chain in every RK4 stage)."""
+        return [self.scale_compression * block, self.scale_extension * block]
 
 
 @dataclass(frozen=True)
@@ -106,7 +107,7 @@ class ZeroCharacteristic(_Scaled):
         return 0.0
 
     def pack(self) -> np.ndarray:
-        return np.array(self._header(KIND_ZERO))
+        return np.array([KIND_ZERO])
 
     def describe(self) -> dict:
         return {"type": "zero"}
@@ -140,7 +141,9 @@ class Linear(_Scaled):
         return self.coefficient
 
     def pack(self) -> np.ndarray:
-        return np.array(self._header(KIND_LINEAR) + [self.coefficient])
+        """[kind, C_c k, C_e k]"""
+        return np.array([KIND_LINEAR, self.scale_compression * self.coefficient,
+                         self.scale_extension * self.coefficient])
 
     def describe(self) -> dict:
         return {"type": "linear", "coefficient": self.coefficient,
@@ -225,11 +228,13 @@ class Table(_Scaled):
                 + (-6 * t2 + 6 * t) * fs[i + 1] / h + (3 * t2 - 2 * t) * ds[i + 1])
 
     def pack(self) -> np.ndarray:
-        """[header, n, 1/h (0 if the abscissa is not uniform), f(x_0), f'(x_0), f(x_n-1), f'(x_n-1), x (n),
-        cells (4 (n-1))]: the cubic of :meth:`_base` on each interval as power-basis coefficients in the local
-        coordinate t (:func:`hermite_cells`). A uniform table is indexed directly instead of by bisection
-        (same interpolant, fewer branches)."""
-        return np.concatenate([np.array(self._header(KIND_TABLE)), _table_payload(self.x, self.f, self._d)])
+        """[kind, n, 1/h (0 if the abscissa is not uniform), x (n), compression block, extension block]. A
+        block (4 n + 4) is [F(x_0), F'(x_0), F(x_n-1), F'(x_n-1), cells (4 (n-1)), end cell (4)] times that
+        side's scale factor, the cells being the cubic of :meth:`_base` on each interval as power-basis
+        coefficients in the local coordinate t (:func:`hermite_cells`). A uniform table is indexed directly
+        instead of by bisection (same interpolant, fewer branches)."""
+        head, block = _table_payload(self.x, self.f, self._d)
+        return np.concatenate([[KIND_TABLE], head, *self._scaled_sides(block)])
 
     def describe(self) -> dict:
         return {"type": "table", "name": self.name, "x": list(self.x), "f": list(self.f),
@@ -237,14 +242,19 @@ class Table(_Scaled):
 
 
 @lru_cache(maxsize=256)
-def _table_payload(x: tuple[float, ...], f: tuple[float, ...], d: tuple[float, ...]) -> np.ndarray:
-    """The scale-free part of :meth:`Table.pack`, cached (rescaled copies of a table share it)."""
+def _table_payload(x: tuple[float, ...], f: tuple[float, ...],
+                   d: tuple[float, ...]) -> tuple[np.ndarray, np.ndarray]:
+    """The scale-free parts of :meth:`Table.pack`, ([n, 1/h, x], block), cached (rescaled copies of a table
+    share them)."""
     n = len(x)
     h = np.diff(x)
     inv_h = 1.0 / h[0] if float(np.max(np.abs(h - h[0]))) <= 1e-12 * h[0] else 0.0
-    out = np.concatenate([[float(n), inv_h, f[0], d[0], f[-1], d[-1]], x, hermite_cells(np.array(f), np.array(d), h)])
-    out.flags.writeable = False
-    return out
+    head = np.concatenate([[float(n), inv_h], x])
+    block = np.concatenate([[f[0], d[0], f[-1], d[-1]], hermite_cells(np.array(f), np.array(d), h),
+                            _end_cell(f[-1], d[-1], h[-1])])
+    head.flags.writeable = False
+    block.flags.writeable = False
+    return head, block
 
 
 @dataclass(frozen=True)
@@ -326,8 +336,8 @@ class ExpDamper(_Scaled):
         the force for the shipped curves, checked by the tests); outside [v_min, v_max] the same linear
         continuation as :meth:`force`. Two exponentials per call made the damper the dearest part of the
         nonlinear RK4 loops; the table costs a multiply, a floor and a cubic."""
-        return np.concatenate([np.array(self._header(KIND_EXP)),
-                               _exp_table(self.compression, self.extension, self.v_min, self.v_max)])
+        head, ext, comp = _exp_table(self.compression, self.extension, self.v_min, self.v_max)
+        return np.concatenate([[KIND_EXP], head, self.scale_extension * ext, self.scale_compression * comp])
 
     TABLE_INTERVALS = 256
 
@@ -365,21 +375,34 @@ def hermite_cells(f: np.ndarray, d: np.ndarray, h) -> np.ndarray:
     return np.column_stack([f0, m0, 3.0 * (f1 - f0) - 2.0 * m0 - m1, 2.0 * (f0 - f1) + m0 + m1]).ravel()
 
 
+def _end_cell(f: float, d: float, h: float) -> np.ndarray:
+    """One more cell after the last knot (value f, slope d, width h): the straight continuation. A look-up
+    whose cell index rounds up to the end knot lands there and gets the end value, so the kernels index
+    the cells without a clamp."""
+    return np.array([f, h * d, 0.0, 0.0])
+
+
 @lru_cache(maxsize=64)
-def _exp_table(c: ExpBranch, e: ExpBranch, v_min: float, v_max: float) -> np.ndarray:
-    """The scale-free payload of :meth:`ExpDamper.pack` (the scale factors go in the header), cached: an
-    optimiser packs the same shape with new scale factors thousands of times. Layout: [n, v_min, v_max,
-    n/|v_min|, n/v_max, F(v_min), F'(v_min), F(v_max), F'(v_max), extension cells (4n), compression cells
-    (4n)], the cells as :func:`hermite_cells` of the exact force and slope at n + 1 uniform knots."""
+def _exp_table(c: ExpBranch, e: ExpBranch, v_min: float,
+               v_max: float) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
+    """The scale-free parts of :meth:`ExpDamper.pack`, cached: an optimiser packs the same shape with new
+    scale factors thousands of times. Packed layout: [kind, n, v_min, v_max, n/|v_min|, n/v_max, extension
+    block, compression block]; the extension block is C_e [F(v_min), F'(v_min), cells (4n), end cell (4)], the
+    compression block C_c [F(v_max), F'(v_max), cells (4n), end cell (4)], the cells being
+    :func:`hermite_cells` of the exact force and slope at n + 1 uniform knots of the branch, and the end
+    cell (:func:`_end_cell`) the continuation after the knot at v = 0 and v = v_max respectively."""
     n = ExpDamper.TABLE_INTERVALS
     ve = np.linspace(v_min, 0.0, n + 1)
     vc = np.linspace(0.0, v_max, n + 1)
     cells_e = hermite_cells(np.array([e.force(v) for v in ve]), np.array([e.slope(v) for v in ve]), -v_min / n)
     cells_c = hermite_cells(np.array([c.force(v) for v in vc]), np.array([c.slope(v) for v in vc]), v_max / n)
-    out = np.concatenate([[float(n), v_min, v_max, n / -v_min, n / v_max,
-                           e.force(v_min), e.slope(v_min), c.force(v_max), c.slope(v_max)], cells_e, cells_c])
-    out.flags.writeable = False
-    return out
+    head = np.array([float(n), v_min, v_max, n / -v_min, n / v_max])
+    ext = np.concatenate([[e.force(v_min), e.slope(v_min)], cells_e, _end_cell(e.force(0.0), e.slope(0.0), -v_min / n)])
+    comp = np.concatenate([[c.force(v_max), c.slope(v_max)], cells_c, _end_cell(c.force(v_max), c.slope(v_max),
+                                                                                 v_max / n)])
+    for a in (head, ext, comp):
+        a.flags.writeable = False
+    return head, ext, comp
 
 
 @dataclass(frozen=True)

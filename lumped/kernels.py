@@ -41,25 +41,28 @@ _KE = KIND_EXP
 
 @njit(cache=True, inline="always")
 def packed_force(buf, off, x):
-    """Force of the packed characteristic starting at buf[off] (see ``pack()`` of each class)."""
+    """Force of the packed characteristic starting at buf[off] (see ``pack()`` of each class). The eq. 25
+    scale factors are in the packed coefficients, one copy per side. A NaN argument takes an extrapolation
+    branch and returns NaN (never a look-up at a meaningless index)."""
     kind = buf[off]
-    s = buf[off + 1] if x >= 0.0 else buf[off + 2]
-    if kind == _KL:
-        return s * buf[off + 3] * x
+    if kind == _KL:  # Linear.pack: [kind, C_c k, C_e k]
+        return (buf[off + 1] if x >= 0.0 else buf[off + 2]) * x
     if kind == _KT:
-        # Table.pack: [n, 1/h (0: not uniform), f(x_0), f'(x_0), f(x_n-1), f'(x_n-1), x (n), cells 4(n-1)]
-        p = off + 3
+        # Table.pack: [kind, n, 1/h (0: not uniform), x (n), compression block, extension block], each block
+        # (4n + 4) C [f(x_0), f'(x_0), f(x_n-1), f'(x_n-1), cells 4(n-1), end cell 4]
+        p = off + 1
         n = int(buf[p])
         inv_h = buf[p + 1]
-        xs = p + 6
-        if x <= buf[xs]:
-            return s * (buf[p + 2] + buf[p + 3] * (x - buf[xs]))
+        xs = p + 2
+        b = xs + n if x >= 0.0 else xs + 5 * n + 4
+        if not x > buf[xs]:
+            return buf[b] + buf[b + 1] * (x - buf[xs])
         if x >= buf[xs + n - 1]:
-            return s * (buf[p + 4] + buf[p + 5] * (x - buf[xs + n - 1]))
-        if inv_h > 0.0:  # uniform abscissa: direct index (a rounding at a knot picks the neighbouring
-            u = (x - buf[xs]) * inv_h  # cell, whose cubic has the same value and slope there: no guard)
-            lo = min(int(u), n - 2)
-            t = u - lo
+            return buf[b + 2] + buf[b + 3] * (x - buf[xs + n - 1])
+        if inv_h > 0.0:  # uniform abscissa: direct index, u in [0, n - 1]; a rounding at a knot picks the
+            u = (x - buf[xs]) * inv_h  # neighbouring cell (or the end cell), same value and slope there
+            lo = int(u)
+            t = u - np.floor(u)
         else:
             lo = 0
             hi = n - 1
@@ -70,31 +73,32 @@ def packed_force(buf, off, x):
                 else:
                     hi = mid
             t = (x - buf[xs + lo]) / (buf[xs + lo + 1] - buf[xs + lo])
-        c = xs + n + 4 * lo
+        c = b + 4 + 4 * lo
     elif kind == _KE:
-        # tabulated exp damper (ExpDamper.pack): [n, v_min, v_max, n/|v_min|, n/v_max, F(v_min), F'(v_min),
-        # F(v_max), F'(v_max), extension cells 4n, compression cells 4n] on uniform velocity grids
-        p = off + 3
+        # tabulated exp damper (ExpDamper.pack): [kind, n, v_min, v_max, n/|v_min|, n/v_max, extension block
+        # C_e [F(v_min), F'(v_min), cells 4n, end cell 4], compression block C_c [F(v_max), F'(v_max), cells
+        # 4n, end cell 4]] on uniform velocity grids
+        p = off + 1
         n = int(buf[p])
         if x >= 0.0:
             vmax = buf[p + 2]
+            fo = p + 4 * n + 11
             if x >= vmax:
-                return s * (buf[p + 7] + buf[p + 8] * (x - vmax))
+                return buf[fo] + buf[fo + 1] * (x - vmax)
             u = x * buf[p + 4]
-            fo = p + 9 + 4 * n
         else:
             vmin = buf[p + 1]
-            if x <= vmin:
-                return s * (buf[p + 5] + buf[p + 6] * (x - vmin))
+            fo = p + 5
+            if not x > vmin:
+                return buf[fo] + buf[fo + 1] * (x - vmin)
             u = (x - vmin) * buf[p + 3]
-            fo = p + 9
-        i = min(int(u), n - 1)
-        t = u - i
-        c = fo + 4 * i
+        # u in [0, n]: int() is floor here; floor() for t keeps the conversion back to float off the path
+        t = u - np.floor(u)
+        c = fo + 2 + 4 * int(u)
     else:
         return 0.0
     # the cell's cubic (characteristics.hermite_cells) at local coordinate t, in Estrin's form
-    return s * ((buf[c] + t * buf[c + 1]) + (t * t) * (buf[c + 2] + t * buf[c + 3]))
+    return (buf[c] + t * buf[c + 1]) + (t * t) * (buf[c + 2] + t * buf[c + 3])
 
 
 @njit(cache=True, inline="never", _nrt=False)
@@ -147,33 +151,52 @@ def leg_force_array(leg, travel, velocity):
 # qp = [m_s, m_u, k_t, c_t, liftoff, travel0, tyre_deflection0]
 
 @njit(cache=True, inline="always")
-def _qc_acc(leg, lay, ims, imu, kt, ct, liftoff, s0, d0, fs0, zs, zu, vs, vu, zr, zrd):
-    e, d = leg_forces(leg, lay, s0 + zu - zs, vu - vs)
-    ft = kt * (d0 + zr - zu) + ct * (zrd - vu)
-    if liftoff and ft < 0.0:
-        ft = 0.0
-    # static forces subtracted exactly, so a car on a flat road does not move (paper step 1b); the damper
-    # force is added last, as it ends the stage's longest dependency chain (+5 % runs per second)
+def _qc_acc(leg, lay, ims, imu, imi, kt, ct, ft0, liftoff, fs0, travel, w, q, y):
+    """Quarter-car forces at suspension travel [m] and travel velocity w = v_u - v_s [m/s], tyre deflection
+    q = z_r - z_u from static [m] and its rate y = zd_r - v_u [m/s] (imi = 1/m_s + 1/m_u, ft0 the static
+    tyre force [N]).
+
+    Returns (p_s, p_u, p_w, F_d, F_susp, F_tyre): the accelerations of body, wheel and travel without the
+    damper force F_d, which enters them as + F_d/m_s, - F_d/m_u and - F_d imi. The loop adds it last, in one
+    multiply-add, because it ends the stage's longest dependency chain."""
+    e, d = leg_forces(leg, lay, travel, w)
+    # forces relative to static, so a car on a flat road does not move (paper step 1b)
     de = e - fs0
-    return (de + d) * ims, ((ft - kt * d0) - de - d) * imu, e + d, ft
+    dft = kt * q + ct * y
+    if liftoff and dft < -ft0:  # the tyre has lifted off: no tensile force
+        dft = -ft0
+    tf = dft * imu
+    return de * ims, tf - de * imu, tf - de * imi, d, e + d, dft + ft0
 
 
 @njit(cache=True, _nrt=False, fastmath={"contract"})
 def quarter_car_rk4(leg, qp, dt, zr, zrd, x0, out):
     """Integrate the quarter car. zr, zrd: road height [m] and rate [m/s] on the half-step grid (2n+1).
     out: (8, n+1) array filled with z_s, z_u, v_s, v_u, a_s, a_u, F_susp, F_tyre. Returns the index of
-    the first non-finite sample or -1."""
+    the first non-finite sample or -1.
+
+    Written for latency, as each stage waits for the damper force of the one before: the travel velocity
+    w = v_u - v_s is integrated as a fifth state (w' = a_u - a_s, the same RK4 combination), so each stage's
+    damper velocity is one multiply-add after the previous stage's damper force, and the tyre-damping
+    rate zd_r - v_u likewise (measured +x %). w equals v_u - v_s to rounding."""
     ims, imu, kt, ct = 1.0 / qp[0], 1.0 / qp[1], qp[2], qp[3]  # reciprocal masses: multiplies, not divides
+    imi = ims + imu
     liftoff = qp[4] != 0.0
     s0, d0 = qp[5], qp[6]
+    ft0 = kt * d0
     lay = leg_layout(leg)
     fs0 = leg_forces(leg, lay, s0, 0.0)[0]
     n = (zr.size - 1) // 2
     zs, zu, vs, vu = x0[0], x0[1], x0[2], x0[3]
+    w = vu - vs
     h = 0.5 * dt
+    g = dt / 6.0
     for k in range(n + 1):
         j = 2 * k
-        a1, b1, f1, t1 = _qc_acc(leg, lay, ims, imu, kt, ct, liftoff, s0, d0, fs0, zs, zu, vs, vu, zr[j], zrd[j])
+        ps1, pu1, pw1, d1, f1, t1 = _qc_acc(leg, lay, ims, imu, imi, kt, ct, ft0, liftoff, fs0, s0 + zu - zs, w,
+                                            zr[j] - zu, zrd[j] - vu)
+        a1 = ps1 + ims * d1
+        b1 = pu1 - imu * d1
         out[0, k] = zs
         out[1, k] = zu
         out[2, k] = vs
@@ -186,22 +209,34 @@ def quarter_car_rk4(leg, qp, dt, zr, zrd, x0, out):
             return k
         if k == n:
             break
-        a2, b2, _, _ = _qc_acc(leg, lay, ims, imu, kt, ct, liftoff, s0, d0, fs0, zs + h * vs, zu + h * vu,
-                               vs + h * a1, vu + h * b1, zr[j + 1], zrd[j + 1])
-        vs2 = vs + h * a1
-        vu2 = vu + h * b1
-        a3, b3, _, _ = _qc_acc(leg, lay, ims, imu, kt, ct, liftoff, s0, d0, fs0, zs + h * vs2, zu + h * vu2,
-                               vs + h * a2, vu + h * b2, zr[j + 1], zrd[j + 1])
-        vs3 = vs + h * a2
-        vu3 = vu + h * b2
-        vs4 = vs + dt * a3
-        vu4 = vu + dt * b3
-        a4, b4, _, _ = _qc_acc(leg, lay, ims, imu, kt, ct, liftoff, s0, d0, fs0, zs + dt * vs3, zu + dt * vu3,
-                               vs4, vu4, zr[j + 2], zrd[j + 2])
-        zs += dt / 6.0 * (vs + 2.0 * vs2 + 2.0 * vs3 + vs4)
-        zu += dt / 6.0 * (vu + 2.0 * vu2 + 2.0 * vu3 + vu4)
-        vs += dt / 6.0 * (a1 + 2.0 * a2 + 2.0 * a3 + a4)
-        vu += dt / 6.0 * (b1 + 2.0 * b2 + 2.0 * b3 + b4)
+        ym = zrd[j + 1] - vu
+        zs2, zu2 = zs + h * vs, zu + h * vu
+        ps2, pu2, pw2, d2, _, _ = _qc_acc(leg, lay, ims, imu, imi, kt, ct, ft0, liftoff, fs0, s0 + zu2 - zs2,
+                                          (w + h * pw1) - (h * imi) * d1, zr[j + 1] - zu2,
+                                          (ym - h * pu1) + (h * imu) * d1)
+        a2 = ps2 + ims * d2
+        b2 = pu2 - imu * d2
+        vs2, vu2 = vs + h * a1, vu + h * b1
+        zs3, zu3 = zs + h * vs2, zu + h * vu2
+        ps3, pu3, pw3, d3, _, _ = _qc_acc(leg, lay, ims, imu, imi, kt, ct, ft0, liftoff, fs0, s0 + zu3 - zs3,
+                                          (w + h * pw2) - (h * imi) * d2, zr[j + 1] - zu3,
+                                          (ym - h * pu2) + (h * imu) * d2)
+        a3 = ps3 + ims * d3
+        b3 = pu3 - imu * d3
+        vs3, vu3 = vs + h * a2, vu + h * b2
+        zs4, zu4 = zs + dt * vs3, zu + dt * vu3
+        ps4, pu4, pw4, d4, _, _ = _qc_acc(leg, lay, ims, imu, imi, kt, ct, ft0, liftoff, fs0, s0 + zu4 - zs4,
+                                          (w + dt * pw3) - (dt * imi) * d3, zr[j + 2] - zu4,
+                                          ((zrd[j + 2] - vu) - dt * pu3) + (dt * imu) * d3)
+        a4 = ps4 + ims * d4
+        b4 = pu4 - imu * d4
+        vs4, vu4 = vs + dt * a3, vu + dt * b3
+        zs += g * (vs + 2.0 * vs2 + 2.0 * vs3 + vs4)
+        zu += g * (vu + 2.0 * vu2 + 2.0 * vu3 + vu4)
+        vs += g * (a1 + 2.0 * a2 + 2.0 * a3 + a4)
+        vu += g * (b1 + 2.0 * b2 + 2.0 * b3 + b4)
+        r = (pw1 - imi * d1) + 2.0 * (pw2 - imi * d2) + 2.0 * (pw3 - imi * d3)
+        w = (w + g * (r + pw4)) - (g * imi) * d4
     return -1
 
 
