@@ -188,13 +188,14 @@ def quarter_car_rk4(leg, qp, dt, zr, zrd, x0, out):
     fs0 = leg_forces(leg, lay, s0, 0.0)[0]
     n = (zr.size - 1) // 2
     zs, zu, vs, vu = x0[0], x0[1], x0[2], x0[3]
-    w = vu - vs
+    w = vu - vs  # travel velocity, carried as a state
+    y = zrd[0] - vu  # tyre deflection rate at the step's start, carried likewise
     h = 0.5 * dt
     g = dt / 6.0
     for k in range(n + 1):
         j = 2 * k
-        ps1, pu1, pw1, d1, f1, t1 = _qc_acc(leg, lay, ims, imu, imi, kt, ct, ft0, liftoff, fs0, s0 + zu - zs, w,
-                                            zr[j] - zu, zrd[j] - vu)
+        tr = s0 + zu - zs
+        ps1, pu1, pw1, d1, f1, t1 = _qc_acc(leg, lay, ims, imu, imi, kt, ct, ft0, liftoff, fs0, tr, w, zr[j] - zu, y)
         a1 = ps1 + ims * d1
         b1 = pu1 - imu * d1
         out[0, k] = zs
@@ -209,34 +210,36 @@ def quarter_car_rk4(leg, qp, dt, zr, zrd, x0, out):
             return k
         if k == n:
             break
+        # stages 2-4: travel, travel velocity and tyre deflection rate each one multiply-add after the
+        # previous stage's damper force
         ym = zrd[j + 1] - vu
-        zs2, zu2 = zs + h * vs, zu + h * vu
-        ps2, pu2, pw2, d2, _, _ = _qc_acc(leg, lay, ims, imu, imi, kt, ct, ft0, liftoff, fs0, s0 + zu2 - zs2,
-                                          (w + h * pw1) - (h * imi) * d1, zr[j + 1] - zu2,
-                                          (ym - h * pu1) + (h * imu) * d1)
+        w2 = (w + h * pw1) - (h * imi) * d1
+        ps2, pu2, pw2, d2, _, _ = _qc_acc(leg, lay, ims, imu, imi, kt, ct, ft0, liftoff, fs0, tr + h * w, w2,
+                                          zr[j + 1] - (zu + h * vu), (ym - h * pu1) + (h * imu) * d1)
         a2 = ps2 + ims * d2
         b2 = pu2 - imu * d2
-        vs2, vu2 = vs + h * a1, vu + h * b1
-        zs3, zu3 = zs + h * vs2, zu + h * vu2
-        ps3, pu3, pw3, d3, _, _ = _qc_acc(leg, lay, ims, imu, imi, kt, ct, ft0, liftoff, fs0, s0 + zu3 - zs3,
-                                          (w + h * pw2) - (h * imi) * d2, zr[j + 1] - zu3,
-                                          (ym - h * pu2) + (h * imu) * d2)
+        vu2 = vu + h * b1
+        w3 = (w + h * pw2) - (h * imi) * d2
+        ps3, pu3, pw3, d3, _, _ = _qc_acc(leg, lay, ims, imu, imi, kt, ct, ft0, liftoff, fs0, tr + h * w2, w3,
+                                          zr[j + 1] - (zu + h * vu2), (ym - h * pu2) + (h * imu) * d2)
         a3 = ps3 + ims * d3
         b3 = pu3 - imu * d3
-        vs3, vu3 = vs + h * a2, vu + h * b2
-        zs4, zu4 = zs + dt * vs3, zu + dt * vu3
-        ps4, pu4, pw4, d4, _, _ = _qc_acc(leg, lay, ims, imu, imi, kt, ct, ft0, liftoff, fs0, s0 + zu4 - zs4,
-                                          (w + dt * pw3) - (dt * imi) * d3, zr[j + 2] - zu4,
+        vu3 = vu + h * b2
+        w4 = (w + dt * pw3) - (dt * imi) * d3
+        ps4, pu4, pw4, d4, _, _ = _qc_acc(leg, lay, ims, imu, imi, kt, ct, ft0, liftoff, fs0, tr + dt * w3, w4,
+                                          zr[j + 2] - (zu + dt * vu3),
                                           ((zrd[j + 2] - vu) - dt * pu3) + (dt * imu) * d3)
         a4 = ps4 + ims * d4
-        b4 = pu4 - imu * d4
-        vs4, vu4 = vs + dt * a3, vu + dt * b3
+        vs2, vs3, vs4 = vs + h * a1, vs + h * a2, vs + dt * a3
+        vu4 = vu + dt * b3
         zs += g * (vs + 2.0 * vs2 + 2.0 * vs3 + vs4)
         zu += g * (vu + 2.0 * vu2 + 2.0 * vu3 + vu4)
         vs += g * (a1 + 2.0 * a2 + 2.0 * a3 + a4)
-        vu += g * (b1 + 2.0 * b2 + 2.0 * b3 + b4)
-        r = (pw1 - imi * d1) + 2.0 * (pw2 - imi * d2) + 2.0 * (pw3 - imi * d3)
-        w = (w + g * (r + pw4)) - (g * imi) * d4
+        sb = b1 + 2.0 * b2 + 2.0 * b3 + pu4  # RK4 sum of a_u without the last damper term
+        y = ((zrd[j + 2] - vu) - g * sb) + (g * imu) * d4
+        vu += g * sb - (g * imu) * d4
+        sw = (pw1 - imi * d1) + 2.0 * (pw2 - imi * d2) + 2.0 * (pw3 - imi * d3) + pw4
+        w = (w + g * sw) - (g * imi) * d4
     return -1
 
 
