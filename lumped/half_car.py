@@ -344,7 +344,7 @@ def _simulate_rk4(p, left, right, x0):
     check_dt(left.dt, p.max_stable_dt, "half car")
     leg, hp = p.packed()
     out = np.empty((16, left.n_steps + 1))
-    bad = kernels.half_car_rk4(leg, leg, hp, left.dt, left.z, left.zd, right.z, right.zd, x0, out)
+    bad = kernels.half_car_rk4(leg, hp, left.dt, left.z, left.zd, right.z, right.zd, x0, out)
     if bad >= 0:
         raise SimulationError(f"half car simulation diverged at t = {bad * left.dt:.4f} s "
                               "(non-finite state); check the characteristic and the road")
@@ -363,7 +363,7 @@ def simulate_batch(designs: list[HalfCarParams], left: TrackInput,
     _check_inputs(left, right)
 
     def rk4_batch(legs, params, outs, status):
-        kernels.half_car_batch(legs, legs, params, left.dt, left.z, left.zd, right.z, right.zd, np.zeros(8),
+        kernels.half_car_batch(legs, params, left.dt, left.z, left.zd, right.z, right.zd, np.zeros(8),
                                outs, status)
 
     return simulate_designs(designs, lambda d: _linear_response(d, left, right), rk4_batch,

@@ -249,7 +249,7 @@ def quarter_car_rk4(leg, qp, dt, zr, zrd, x0, out):
 # (y_* are half-tracks [m]; phi positive lifts the left side).
 
 @njit(cache=True, inline="always")
-def _hc_acc(legL, layL, legR, layR, c, fs0, zs, ps, zu, pu, vzs, vps, vzu, vpu, zl, zld, zrr, zrrd):
+def _hc_acc(leg, lay, c, fs0, zs, ps, zu, pu, vzs, vps, vzu, vpu, zl, zld, zrr, zrrd):
     """Accelerations and forces of the half car; c = (1/m_s, 1/I_s, 1/m_u, 1/I_u, k_t, c_t, liftoff, y_s,
     y_d, y_t, k_arb, travel0, tyre deflection0) (reciprocal inertias: multiplies are cheaper than divides)."""
     ims, iIs, imu, iIu, kt, ct, lift, ys, yd, yt, karb, s0, d0 = c
@@ -259,8 +259,8 @@ def _hc_acc(legL, layL, legR, layR, c, fs0, zs, ps, zu, pu, vzs, vps, vzu, vpu, 
     wL = (vzu + yd * vpu) - (vzs + yd * vps)
     wR = (vzu - yd * vpu) - (vzs - yd * vps)
     farb = karb * (sL - sR)
-    eL, dL = leg_forces(legL, layL, sL, wL)
-    eR, dR = leg_forces(legR, layR, sR, wR)
+    eL, dL = leg_forces(leg, lay, sL, wL)
+    eR, dR = leg_forces(leg, lay, sR, wR)
     eL += farb
     eR -= farb
     # tyres (eq. 11-12) at the wheel track
@@ -280,20 +280,24 @@ def _hc_acc(legL, layL, legR, layR, c, fs0, zs, ps, zu, pu, vzs, vps, vzu, vpu, 
 
 
 @njit(cache=True, _nrt=False, fastmath={"contract"})
-def half_car_rk4(legL, legR, hp, dt, zl, zld, zrr, zrrd, x0, out):
-    """Integrate the half car. out: (16, n+1): z_s, phi_s, z_u, phi_u, their rates, their accelerations,
-    F_susp_L, F_susp_R, F_tyre_L, F_tyre_R. Returns the index of the first non-finite sample or -1."""
-    layL = leg_layout(legL)
-    layR = leg_layout(legR)
+def half_car_rk4(leg, hp, dt, zl, zld, zrr, zrrd, x0, out):
+    """Integrate the half car; both sides use the one packed leg (the model is symmetric). out: (16, n+1):
+    z_s, phi_s, z_u, phi_u, their rates, their accelerations, F_susp_L, F_susp_R, F_tyre_L, F_tyre_R.
+    Returns the index of the first non-finite sample or -1.
+
+    Unlike the quarter car, the half car is throughput-bound (its two legs overlap): forming the stage
+    velocities from their own rates, as the quarter car does, costs more instructions than the latency it
+    saves (measured 565 -> 510 runs/s), so the stages here go through the accelerations."""
+    lay = leg_layout(leg)
     c = (1.0 / hp[0], 1.0 / hp[1], 1.0 / hp[2], 1.0 / hp[3], hp[4], hp[5], hp[6] != 0.0, hp[7], hp[8], hp[9], hp[10],
          hp[11], hp[12])
-    fs0 = leg_forces(legL, layL, hp[11], 0.0)[0]
+    fs0 = leg_forces(leg, lay, hp[11], 0.0)[0]
     n = (zl.size - 1) // 2
     z0, z1, z2, z3, v0, v1, v2, v3 = x0[0], x0[1], x0[2], x0[3], x0[4], x0[5], x0[6], x0[7]
     h = 0.5 * dt
     for k in range(n + 1):
         j = 2 * k
-        a0, a1, a2, a3, fl, fr, tl, tr = _hc_acc(legL, layL, legR, layR, c, fs0, z0, z1, z2, z3, v0, v1, v2, v3,
+        a0, a1, a2, a3, fl, fr, tl, tr = _hc_acc(leg, lay, c, fs0, z0, z1, z2, z3, v0, v1, v2, v3,
                                                  zl[j], zld[j], zrr[j], zrrd[j])
         out[0, k] = z0
         out[1, k] = z1
@@ -318,17 +322,17 @@ def half_car_rk4(legL, legR, hp, dt, zl, zld, zrr, zrrd, x0, out):
             break
         # stage 2
         w0, w1, w2, w3 = v0 + h * a0, v1 + h * a1, v2 + h * a2, v3 + h * a3
-        b0, b1, b2, b3, _, _, _, _ = _hc_acc(legL, layL, legR, layR, c, fs0, z0 + h * v0, z1 + h * v1,
+        b0, b1, b2, b3, _, _, _, _ = _hc_acc(leg, lay, c, fs0, z0 + h * v0, z1 + h * v1,
                                              z2 + h * v2, z3 + h * v3, w0, w1, w2, w3,
                                              zl[j + 1], zld[j + 1], zrr[j + 1], zrrd[j + 1])
         # stage 3
         u0, u1, u2, u3 = v0 + h * b0, v1 + h * b1, v2 + h * b2, v3 + h * b3
-        c0, c1, c2, c3, _, _, _, _ = _hc_acc(legL, layL, legR, layR, c, fs0, z0 + h * w0, z1 + h * w1,
+        c0, c1, c2, c3, _, _, _, _ = _hc_acc(leg, lay, c, fs0, z0 + h * w0, z1 + h * w1,
                                              z2 + h * w2, z3 + h * w3, u0, u1, u2, u3,
                                              zl[j + 1], zld[j + 1], zrr[j + 1], zrrd[j + 1])
         # stage 4
         q0, q1, q2, q3 = v0 + dt * c0, v1 + dt * c1, v2 + dt * c2, v3 + dt * c3
-        d0, d1, d2, d3, _, _, _, _ = _hc_acc(legL, layL, legR, layR, c, fs0, z0 + dt * u0, z1 + dt * u1,
+        d0, d1, d2, d3, _, _, _, _ = _hc_acc(leg, lay, c, fs0, z0 + dt * u0, z1 + dt * u1,
                                              z2 + dt * u2, z3 + dt * u3, q0, q1, q2, q3,
                                              zl[j + 2], zld[j + 2], zrr[j + 2], zrrd[j + 2])
         g = dt / 6.0
@@ -351,10 +355,10 @@ def quarter_car_batch(legs, qps, dt, zr, zrd, x0, outs, status):
 
 
 @njit(cache=True, parallel=True)
-def half_car_batch(legsL, legsR, hps, dt, zl, zld, zrr, zrrd, x0, outs, status):
+def half_car_batch(legs, hps, dt, zl, zld, zrr, zrrd, x0, outs, status):
     """Run many half cars on the same road pair, in parallel."""
-    for i in prange(legsL.shape[0]):
-        status[i] = half_car_rk4(legsL[i], legsR[i], hps[i], dt, zl, zld, zrr, zrrd, x0, outs[i])
+    for i in prange(legs.shape[0]):
+        status[i] = half_car_rk4(legs[i], hps[i], dt, zl, zld, zrr, zrrd, x0, outs[i])
 
 
 # --------------------------------------------------------------------------------------------------------
