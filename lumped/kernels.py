@@ -11,18 +11,30 @@ interpolation.
 
 Accelerations are recorded from the first RK4 stage, i.e. the exact model derivative at each output time.
 
-Compilation choices, each measured (``benchmarks/lumped_speed.py``):
+Compilation choices, each measured (``benchmarks/lumped_speed.py`` and best-of timings of the kernels
+alone, 20 s of road at 1 kHz, one core; "QC" is the quarter car with the exp damper, "HC" the half car with
+the leaf-spring table and the exp dampers):
 
 * The RK4 loops are compiled without numba's reference counting (``_nrt=False``; they allocate nothing).
   With it, every inlined characteristic look-up called ``NRT_incref``/``NRT_decref`` on the packed array
-  in every stage, and the calls made LLVM spill every live value to the stack: +22 % quarter-car and
-  +47 % half-car runs per second without them.
+  in every stage, and the calls made LLVM spill every live value to the stack: +22 % QC and +47 % HC runs
+  per second without them.
 * ``fastmath={"contract"}`` only: multiply-adds become FMA instructions (+7-10 %). No reassociation, so a
   run is still bit-reproducible on a given machine; on a CPU without FMA the last bits differ.
 * Tables and the exp damper are stored as polynomial coefficients per cell (``characteristics.hermite_cells``)
   and evaluated in Estrin's form, (c0 + t c1) + t^2 (c2 + t c3): two multiply-adds deep instead of
-  Horner's three. The quarter car is latency-bound (each stage waits for the damper force of the one
-  before), so this gave +11 % there (the half car, whose two legs overlap, +0-2 %).
+  Horner's three. The eq. 25 scale factors are multiplied into the packed coefficients (one copy per
+  side), so a look-up ends with the cubic (QC 839 -> 932/s, HC 508 -> 533/s). Each branch ends with one
+  more cell, the straight continuation, so the cell index needs no clamp, and t = u - floor(u) keeps the
+  conversion back to float off the dependency chain (QC +3 %, HC +6 %).
+* The look-ups load through :func:`_at`, without numba's negative-index wraparound (a compare and a
+  conditional move per load; every offset here is non-negative by construction, and a NaN argument takes
+  an extrapolation branch): QC 1157 -> 1266/s, HC 567 -> 645/s, bit-identical results.
+* The quarter car is latency-bound: each RK4 stage waits for the damper force of the one before. Its loop
+  carries the travel velocity and the tyre deflection rate and forms each stage's damper and tyre inputs
+  one multiply-add after the previous damper force (QC +18 %). The half car is throughput-bound (its two
+  legs overlap); the same form there costs more instructions than it saves (565 -> 510/s), so it is not
+  used.
 """
 
 from __future__ import annotations
@@ -30,7 +42,8 @@ from __future__ import annotations
 import math
 
 import numpy as np
-from numba import njit, prange
+from numba import njit, prange, types
+from numba.extending import intrinsic
 
 from .characteristics import KIND_EXP, KIND_LINEAR, KIND_TABLE
 
@@ -39,66 +52,81 @@ _KT = KIND_TABLE
 _KE = KIND_EXP
 
 
+@intrinsic
+def _at(typingctx, buf, i):
+    """buf[i] as a plain load: the packed look-ups index with offsets that are never negative, and numba's
+    negative-index wraparound (a compare and a conditional move per load) is measurable there."""
+    if not (isinstance(buf, types.Array) and buf.ndim == 1 and buf.layout == "C" and isinstance(i, types.Integer)):
+        return None
+
+    def codegen(context, builder, sig, args):
+        ary = context.make_array(sig.args[0])(context, builder, args[0])
+        idx = context.cast(builder, args[1], sig.args[1], types.intp)
+        return builder.load(builder.gep(ary.data, [idx], inbounds=True))
+
+    return buf.dtype(buf, i), codegen
+
+
 @njit(cache=True, inline="always")
 def packed_force(buf, off, x):
     """Force of the packed characteristic starting at buf[off] (see ``pack()`` of each class). The eq. 25
     scale factors are in the packed coefficients, one copy per side. A NaN argument takes an extrapolation
     branch and returns NaN (never a look-up at a meaningless index)."""
-    kind = buf[off]
+    kind = _at(buf, off)
     if kind == _KL:  # Linear.pack: [kind, C_c k, C_e k]
-        return (buf[off + 1] if x >= 0.0 else buf[off + 2]) * x
+        return (_at(buf, off + 1) if x >= 0.0 else _at(buf, off + 2)) * x
     if kind == _KT:
         # Table.pack: [kind, n, 1/h (0: not uniform), x (n), compression block, extension block], each block
         # (4n + 4) C [f(x_0), f'(x_0), f(x_n-1), f'(x_n-1), cells 4(n-1), end cell 4]
         p = off + 1
-        n = int(buf[p])
-        inv_h = buf[p + 1]
+        n = int(_at(buf, p))
+        inv_h = _at(buf, p + 1)
         xs = p + 2
         b = xs + n if x >= 0.0 else xs + 5 * n + 4
-        if not x > buf[xs]:
-            return buf[b] + buf[b + 1] * (x - buf[xs])
-        if x >= buf[xs + n - 1]:
-            return buf[b + 2] + buf[b + 3] * (x - buf[xs + n - 1])
+        if not x > _at(buf, xs):
+            return _at(buf, b) + _at(buf, b + 1) * (x - _at(buf, xs))
+        if x >= _at(buf, xs + n - 1):
+            return _at(buf, b + 2) + _at(buf, b + 3) * (x - _at(buf, xs + n - 1))
         if inv_h > 0.0:  # uniform abscissa: direct index, u in [0, n - 1]; a rounding at a knot picks the
-            u = (x - buf[xs]) * inv_h  # neighbouring cell (or the end cell), same value and slope there
+            u = (x - _at(buf, xs)) * inv_h  # neighbouring cell (or the end cell), same value and slope there
             lo = int(u)
             t = u - np.floor(u)
         else:
             lo = 0
             hi = n - 1
-            while hi - lo > 1:  # bisection: buf[xs+lo] <= x < buf[xs+hi]
+            while hi - lo > 1:  # bisection: _at(buf, xs+lo) <= x < _at(buf, xs+hi)
                 mid = (lo + hi) >> 1
-                if buf[xs + mid] <= x:
+                if _at(buf, xs + mid) <= x:
                     lo = mid
                 else:
                     hi = mid
-            t = (x - buf[xs + lo]) / (buf[xs + lo + 1] - buf[xs + lo])
+            t = (x - _at(buf, xs + lo)) / (_at(buf, xs + lo + 1) - _at(buf, xs + lo))
         c = b + 4 + 4 * lo
     elif kind == _KE:
         # tabulated exp damper (ExpDamper.pack): [kind, n, v_min, v_max, n/|v_min|, n/v_max, extension block
         # C_e [F(v_min), F'(v_min), cells 4n, end cell 4], compression block C_c [F(v_max), F'(v_max), cells
         # 4n, end cell 4]] on uniform velocity grids
         p = off + 1
-        n = int(buf[p])
+        n = int(_at(buf, p))
         if x >= 0.0:
-            vmax = buf[p + 2]
+            vmax = _at(buf, p + 2)
             fo = p + 4 * n + 11
             if x >= vmax:
-                return buf[fo] + buf[fo + 1] * (x - vmax)
-            u = x * buf[p + 4]
+                return _at(buf, fo) + _at(buf, fo + 1) * (x - vmax)
+            u = x * _at(buf, p + 4)
         else:
-            vmin = buf[p + 1]
+            vmin = _at(buf, p + 1)
             fo = p + 5
             if not x > vmin:
-                return buf[fo] + buf[fo + 1] * (x - vmin)
-            u = (x - vmin) * buf[p + 3]
+                return _at(buf, fo) + _at(buf, fo + 1) * (x - vmin)
+            u = (x - vmin) * _at(buf, p + 3)
         # u in [0, n]: int() is floor here; floor() for t keeps the conversion back to float off the path
         t = u - np.floor(u)
         c = fo + 2 + 4 * int(u)
     else:
         return 0.0
     # the cell's cubic (characteristics.hermite_cells) at local coordinate t, in Estrin's form
-    return (buf[c] + t * buf[c + 1]) + (t * t) * (buf[c + 2] + t * buf[c + 3])
+    return (_at(buf, c) + t * _at(buf, c + 1)) + (t * t) * (_at(buf, c + 2) + t * _at(buf, c + 3))
 
 
 @njit(cache=True, inline="never", _nrt=False)
@@ -178,7 +206,7 @@ def quarter_car_rk4(leg, qp, dt, zr, zrd, x0, out):
     Written for latency, as each stage waits for the damper force of the one before: the travel velocity
     w = v_u - v_s is integrated as a fifth state (w' = a_u - a_s, the same RK4 combination), so each stage's
     damper velocity is one multiply-add after the previous stage's damper force, and the tyre-damping
-    rate zd_r - v_u likewise (measured +x %). w equals v_u - v_s to rounding."""
+    rate zd_r - v_u likewise (measured +18 %). w equals v_u - v_s to rounding."""
     ims, imu, kt, ct = 1.0 / qp[0], 1.0 / qp[1], qp[2], qp[3]  # reciprocal masses: multiplies, not divides
     imi = ims + imu
     liftoff = qp[4] != 0.0

@@ -1,5 +1,7 @@
 """Characteristics: force laws, eq. 25 scaling, the eq. 26 fit, and the compiled evaluation."""
 
+import math
+
 import numpy as np
 import pytest
 from scipy.interpolate import PchipInterpolator
@@ -129,6 +131,16 @@ def test_compiled_evaluation_matches_python(vehicle):
             np.testing.assert_allclose(got, want, rtol=0.0, atol=1e-6 * np.max(np.abs(want)))
         else:
             np.testing.assert_allclose(got, want, rtol=1e-12, atol=1e-9)
+
+
+def test_compiled_evaluation_of_non_finite_arguments(vehicle):
+    """A NaN argument (a diverging run) gives NaN, not a look-up at a meaningless cell index (the kernels
+    load without bounds checks); infinite arguments take the linear continuation, as in Python."""
+    for c in _all_characteristics(vehicle):
+        got = kernels.packed_force_array(c.pack(), np.array([np.nan, np.inf, -np.inf]))
+        assert np.isnan(got[0]) or isinstance(c, ZeroCharacteristic), c  # an absent element: 0 N
+        want = [c.force(math.inf), c.force(-math.inf)]
+        np.testing.assert_array_equal(got[1:], want)
 
 
 def test_leg_compiled_matches_python(vehicle):
