@@ -41,9 +41,10 @@ def metrics(r, half: bool) -> dict[str, float]:
     return {"a_w": a_w, "dF_tyre": float(np.ptp(c.F_tyre))}
 
 
-def rate(fn, min_time=2.0) -> tuple[float, float]:
-    """(mean rate, rate of the 10 % fastest calls) [1/s] over ``min_time`` seconds of calls: on a shared,
-    noisy machine the second shows what the code can do, the first what a run got."""
+def rate(fn, min_time=2.0) -> tuple[float, float, float]:
+    """(mean rate, median rate, rate of the 10 % fastest calls) [1/s] over ``min_time`` seconds of calls: on
+    a shared, noisy machine the last shows what the code can do, the first what a run got, and the median
+    is not moved by a few calls that lost the core."""
     fn()  # compile / warm up
     times = []
     t0 = time.perf_counter()
@@ -52,7 +53,7 @@ def rate(fn, min_time=2.0) -> tuple[float, float]:
         fn()
         times.append(time.perf_counter() - a)
     times.sort()
-    return len(times) / (time.perf_counter() - t0), 1.0 / times[len(times) // 10]
+    return len(times) / (time.perf_counter() - t0), 1.0 / times[len(times) // 2], 1.0 / times[len(times) // 10]
 
 
 def main():
@@ -74,21 +75,22 @@ def main():
                 ref = lambda rtol, p=p: hc.simulate_reference(p, left, right, rtol=rtol,  # noqa: E731
                                                               atol=1e-12 * rtol / 1e-10)
             half = model == "half"
-            sim_rate, sim_best = rate(sim)
-            obj_rate, _ = rate(lambda sim=sim, half=half: metrics(sim(), half))
+            sim_rate, sim_median, sim_best = rate(sim)
+            obj_rate, _, _ = rate(lambda sim=sim, half=half: metrics(sim(), half))
             t0 = time.perf_counter()
             ref(1e-6)
             t_base = time.perf_counter() - t0
             accurate = metrics(ref(1e-10), half)
             fast = metrics(sim(), half)
             err = max(abs(fast[k] - accurate[k]) / abs(accurate[k]) for k in fast)
-            rows.append((f"{model} car, {variant}", sim_rate, sim_best, obj_rate, 1.0 / t_base, obj_rate * t_base, err))
+            rows.append((f"{model} car, {variant}", sim_rate, sim_median, sim_best, obj_rate, 1.0 / t_base,
+                         obj_rate * t_base, err))
     print(f"lumped models, {DURATION:.0f} s of road at {1 / DT:.0f} Hz, one core")
-    print(f"{'model':24s} {'sims/s':>8s} {'p10 sims/s':>11s} {'sim+metrics/s':>14s} {'solve_ivp/s':>12s} {'ratio':>7s} "
-          f"{'max metric error vs accurate solve_ivp':>40s}")
-    for name, s, best, o, b, ratio, err in rows:
-        print(f"{name:24s} {s:8.0f} {best:11.0f} {o:14.0f} {b:12.3f} {ratio:7.0f} {100 * err:39.4f} %")
-    print("sims/s: mean over 2 s of runs; p10 sims/s: from the time of the 10 % fastest runs")
+    print(f"{'model':24s} {'sims/s':>8s} {'median':>7s} {'p10':>6s} {'sim+metrics/s':>14s} {'solve_ivp/s':>12s} "
+          f"{'ratio':>7s} {'max metric error vs accurate solve_ivp':>40s}")
+    for name, s, med, best, o, b, ratio, err in rows:
+        print(f"{name:24s} {s:8.0f} {med:7.0f} {best:6.0f} {o:14.0f} {b:12.3f} {ratio:7.0f} {100 * err:39.4f} %")
+    print("sims/s: mean over 2 s of runs; median: from the median run time; p10: from the time of the 10 % fastest")
     print("targets: >= 1000 quarter-car and >= 500 half-car sims/s, >= 500x solve_ivp, metrics within 0.1 %")
 
 
