@@ -94,7 +94,7 @@ def packed_force(buf, off, x):
         else:
             lo = 0
             hi = n - 1
-            while hi - lo > 1:  # bisection: _at(buf, xs+lo) <= x < _at(buf, xs+hi)
+            while hi - lo > 1:  # bisection: buf[xs + lo] <= x < buf[xs + hi]
                 mid = (lo + hi) >> 1
                 if _at(buf, xs + mid) <= x:
                     lo = mid
