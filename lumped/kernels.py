@@ -67,6 +67,22 @@ def _at(typingctx, buf, i):
     return buf.dtype(buf, i), codegen
 
 
+@njit(cache=True, inline="never", _nrt=False)
+def _bisect(buf, xs, n, x):
+    """(cell, local coordinate) of x in the non-uniform abscissa buf[xs : xs + n], x strictly inside it.
+    Out of line: its inlined copies made the cold compile of the kernels 1.5x longer (half car 33 -> 21 s,
+    quarter car 12.6 -> 8.7 s); it serves only non-uniform tables."""
+    lo = 0
+    hi = n - 1
+    while hi - lo > 1:  # bisection: buf[xs + lo] <= x < buf[xs + hi]
+        mid = (lo + hi) >> 1
+        if _at(buf, xs + mid) <= x:
+            lo = mid
+        else:
+            hi = mid
+    return lo, (x - _at(buf, xs + lo)) / (_at(buf, xs + lo + 1) - _at(buf, xs + lo))
+
+
 @njit(cache=True, inline="always")
 def packed_force(buf, off, x):
     """Force of the packed characteristic starting at buf[off] (see ``pack()`` of each class). The eq. 25
@@ -92,15 +108,7 @@ def packed_force(buf, off, x):
             lo = int(u)
             t = u - np.floor(u)
         else:
-            lo = 0
-            hi = n - 1
-            while hi - lo > 1:  # bisection: buf[xs + lo] <= x < buf[xs + hi]
-                mid = (lo + hi) >> 1
-                if _at(buf, xs + mid) <= x:
-                    lo = mid
-                else:
-                    hi = mid
-            t = (x - _at(buf, xs + lo)) / (_at(buf, xs + lo + 1) - _at(buf, xs + lo))
+            lo, t = _bisect(buf, xs, n, x)
         c = b + 4 + 4 * lo
     elif kind == _KE:
         # tabulated exp damper (ExpDamper.pack): [kind, n, v_min, v_max, n/|v_min|, n/v_max, extension block
