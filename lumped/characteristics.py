@@ -459,6 +459,16 @@ def _fit_branch(v: np.ndarray, f: np.ndarray) -> ExpBranch:
     return ExpBranch(A=float(a * c), k=float(k / vscale), B=float(b * c), q=float(q / vscale)).canonical()
 
 
+@lru_cache(maxsize=32)
+def _fit_branches(v: tuple[float, ...], f: tuple[float, ...]) -> ExpDamper:
+    """The two branch fits of :func:`fit_exp_damper` (checked data), cached: every case loads the vehicle,
+    and these least-squares fits from several starting points took two thirds of a case's run time."""
+    va, fa = np.array(v), np.array(f)
+    comp, ext = va > 0.0, va < 0.0
+    return ExpDamper(compression=_fit_branch(va[comp], fa[comp]), extension=_fit_branch(va[ext], fa[ext]),
+                     v_min=float(va.min()), v_max=float(va.max()))
+
+
 def fit_exp_damper(velocity, force, max_relative_rms: float = 0.02,
                    max_relative_error: float = 0.05) -> ExpDamper:
     """Fit the paper's damper function (eq. 2, 26) to curve data, each operating mode separately.
@@ -481,8 +491,7 @@ def fit_exp_damper(velocity, force, max_relative_rms: float = 0.02,
                        f"to fit 4 coefficients; got {int(comp.sum())} and {int(ext.sum())}")
     if np.any(np.abs(f[v == 0.0]) > 1e-9 * max(1.0, float(np.max(np.abs(f))))):
         raise FitError("a damper curve must pass through F = 0 at v = 0")
-    damper = ExpDamper(compression=_fit_branch(v[comp], f[comp]), extension=_fit_branch(v[ext], f[ext]),
-                       v_min=float(v.min()), v_max=float(v.max()))
+    damper = _fit_branches(tuple(v.tolist()), tuple(f.tolist()))
     res = np.array([damper.force(vi) for vi in v]) - f
     report = FitReport(rms_residual=float(np.sqrt(np.mean(res ** 2))), max_residual=float(np.max(np.abs(res))),
                        force_range=float(np.max(np.abs(f))), n_points=int(v.size))
