@@ -10,7 +10,8 @@ object with
   F_opt(x) = C_opt * F(x), with optionally separate factors for the compression branch (x >= 0) and
   the extension branch (x < 0), as the paper stresses non-symmetric characteristics,
 * ``pack()``          -- a flat float64 array that the compiled simulation kernels evaluate with
-  :func:`packed_force`; ``tests/test_characteristics.py`` checks the two agree.
+  :func:`packed_force`, the eq. 25 scale factors already multiplied into its coefficients (one copy per
+  side), so a kernel look-up ends with the cubic; ``tests/test_characteristics.py`` checks the two agree.
 
 Sign convention: the argument ``x`` is positive in compression (bump) -- spring deflection from the free
 length [m], damper velocity [m/s] or stop penetration [m] -- and the force is positive when it pushes the
@@ -82,11 +83,6 @@ class _Scaled:
         x = np.asarray(x, dtype=float)
         return np.vectorize(self.force, otypes=[float])(x)
 
-    def _scaled_sides(self, block: np.ndarray) -> list[np.ndarray]:
-        """``block`` (a scale-free packed payload) times the compression and the extension factor: the
-        packed forms carry the eq. 25 scaling in their coefficients, so the kernels do not multiply by it
-        (one multiply off the quarter car's critical dependency chain in every RK4 stage)."""
-        return [self.scale_compression * block, self.scale_extension * block]
 
 
 @dataclass(frozen=True)
@@ -234,7 +230,7 @@ class Table(_Scaled):
         coefficients in the local coordinate t (:func:`hermite_cells`). A uniform table is indexed directly
         instead of by bisection (same interpolant, fewer branches)."""
         head, block = _table_payload(self.x, self.f, self._d)
-        return np.concatenate([[KIND_TABLE], head, *self._scaled_sides(block)])
+        return np.concatenate([[KIND_TABLE], head, self.scale_compression * block, self.scale_extension * block])
 
     def describe(self) -> dict:
         return {"type": "table", "name": self.name, "x": list(self.x), "f": list(self.f),

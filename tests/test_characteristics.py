@@ -18,6 +18,7 @@ from lumped.characteristics import (
     Table,
     ZeroCharacteristic,
     fit_exp_damper,
+    hermite_cells,
 )
 from lumped.errors import FitError
 
@@ -174,8 +175,6 @@ def test_stops_and_bar():
 def test_hermite_cells_are_the_hermite_cubic():
     """The per-cell power-basis coefficients the kernels evaluate give the cubic Hermite interpolant: the
     knot values and slopes at both ends of every cell, and the basis-function form inside."""
-    from lumped.characteristics import hermite_cells
-
     rng = np.random.default_rng(3)
     x = np.cumsum(rng.uniform(0.01, 0.05, 12))
     f = np.cumsum(rng.uniform(0.0, 500.0, 12))
