@@ -283,31 +283,6 @@ def van_step(tp, cfg, leg_f, leg_r, q_fl, v_fl, q_fr, v_fr, q_h, v_h, psi, v_psi
 
 
 @njit(cache=True)
-def van_step_ground(tp, cfg, leg_f, leg_r, q_fl, v_fl, q_fr, v_fr, q_h, v_h, psi, v_psi, w_fl, w_fr, w_rl, w_rr,
-                    st, p0, o0, v0, r0, p1, o1, v1, r1, p2, o2, v2, r2, p3, o3, v3, r3, gnd, grid, offsets, drive,
-                    ground_vz, sides, ctl, aero_f, aero_p, slip, out):
-    """:func:`van_core` on the road looked up in the ground's own description (:func:`road_from_ground`)
-    instead of cast rays: ``gnd``, ``grid`` are :func:`pack_ground`'s, ``offsets`` the rays' offsets [m]
-    along each wheel's heading [m]. Returns :func:`van_core`'s joint forces, base wrench and wheel outputs.
-
-    The states, constants and outputs ``tp``, ``cfg``, ``leg_f``, ``leg_r``, ``q_fl``, ``v_fl``, ``q_fr``,
-    ``v_fr``, ``q_h``, ``v_h``, ``psi``, ``v_psi``, ``w_fl``, ``w_fr``, ``w_rl``, ``w_rr``, ``st``, ``p0``,
-    ``o0``, ``v0``, ``r0``, ``p1``, ``o1``, ``v1``, ``r1``, ``p2``, ``o2``, ``v2``, ``r2``, ``p3``, ``o3``,
-    ``v3``, ``r3``, ``drive``, ``ground_vz``, ``sides``, ``ctl``, ``aero_f``, ``aero_p``, ``slip``, ``out``: as
-    in :func:`van_core` (with their units there).
-    """
-    road = out[OUT_ROAD:OUT_ROAD + 20]
-    length = cfg[VAN_RAY_LENGTH]
-    road_from_ground(gnd, grid, offsets, length, p0, o0, 0, road)
-    road_from_ground(gnd, grid, offsets, length, p1, o1, 1, road)
-    road_from_ground(gnd, grid, offsets, length, p2, o2, 2, road)
-    road_from_ground(gnd, grid, offsets, length, p3, o3, 3, road)
-    return van_core(tp, cfg, leg_f, leg_r, q_fl, v_fl, q_fr, v_fr, q_h, v_h, psi, v_psi, w_fl, w_fr, w_rl, w_rr,
-                    st, p0, o0, v0, r0, p1, o1, v1, r1, p2, o2, v2, r2, p3, o3, v3, r3, road, drive, ground_vz, sides,
-                    ctl, aero_f, aero_p, slip, out)
-
-
-@njit(cache=True)
 def van_core(tp, cfg, leg_f, leg_r, q_fl, v_fl, q_fr, v_fr, q_h, v_h, psi, v_psi, w_fl, w_fr, w_rl, w_rr, st,
              p0, o0, v0, r0, p1, o1, v1, r1, p2, o2, v2, r2, p3, o3, v3, r3, road, drive, ground_vz, sides, ctl,
              aero_f, aero_p, slip, out):
@@ -723,6 +698,192 @@ def _van_tyre(tp, i, pos, orn, vel, rot, road, omega, drive, ground_vz, side, le
     out[m], out[m + 1], out[m + 2] = mz * nx, mz * ny, mz * nz
 
 
+# --------------------------------------------------------------------------------------------------------
+# The wheels from the base: the van's kinematic chains (fullcar_bullet.model; every frame parallel to the
+# chassis at zero joint angles) in one float array (pack_kinematics): the front struts' origins and axes in
+# the chassis frame (FL, FR), the rear heave joint's origin, and the rear wheel centres in the axle frame.
+(K_FL, K_FL_AXIS, K_FR, K_FR_AXIS, K_REAR, K_RL, K_RR, K_SIZE) = (0, 3, 6, 9, 12, 15, 18, 21)
+
+
+def pack_kinematics(links) -> np.ndarray:
+    """The constants of :func:`carrier_states` from the van's links (``links``: name -> :class:`Link` of
+    :func:`fullcar_bullet.model.van_links`): the front struts' joint origins [m] and axes in the chassis
+    frame, the rear heave joint's origin [m] and the rear wheel centres [m] in the axle frame. The chains it
+    assumes (a prismatic strut, then steering about z and spin about y at its origin; rear heave along z,
+    yaw about z, roll about x, spin about y, with the yaw and roll joints at the heave joint's origin; every
+    centre of mass on its link's origin except the axle beam's) are checked, so a changed model fails here
+    and not silently in the step."""
+    want = {"fl_steer": (0.0, 0.0, 1.0), "fr_steer": (0.0, 0.0, 1.0), "fl_spin": (0.0, 1.0, 0.0),
+            "fr_spin": (0.0, 1.0, 0.0), "rear_heave": (0.0, 0.0, 1.0), "rear_steer": (0.0, 0.0, 1.0),
+            "rear_roll": (1.0, 0.0, 0.0), "rl_spin": (0.0, 1.0, 0.0), "rr_spin": (0.0, 1.0, 0.0)}
+    by_joint = {lk.joint: lk for lk in links.values() if lk.joint is not None}
+    for joint, axis in want.items():
+        lk = by_joint[joint]
+        if tuple(lk.axis) != axis:
+            raise ValueError(f"the step's kinematics expect joint {joint} about {axis}, the model has {lk.axis}")
+    at_parent = ("fl_steer", "fr_steer", "fl_spin", "fr_spin", "rear_steer", "rear_roll")
+    if any(any(by_joint[j].origin) for j in at_parent):
+        raise ValueError(f"the step's kinematics expect joints {at_parent} at their parent's origin")
+    if any(any(lk.com) for lk in links.values() if lk.name not in ("rear_axle",)):
+        raise ValueError("the step's kinematics expect every centre of mass but the axle's on its link origin")
+    k = np.zeros(K_SIZE)
+    k[K_FL:K_FL + 3], k[K_FL_AXIS:K_FL_AXIS + 3] = by_joint["fl_susp"].origin, by_joint["fl_susp"].axis
+    k[K_FR:K_FR + 3], k[K_FR_AXIS:K_FR_AXIS + 3] = by_joint["fr_susp"].origin, by_joint["fr_susp"].axis
+    k[K_REAR:K_REAR + 3] = by_joint["rear_heave"].origin
+    k[K_RL:K_RL + 3], k[K_RR:K_RR + 3] = by_joint["rl_spin"].origin, by_joint["rr_spin"].origin
+    return k
+
+
+@njit(cache=True, inline="always")
+def _qmul(a, b):
+    """The quaternion product a b, (x, y, z, w) order."""
+    ax, ay, az, aw = a
+    bx, by, bz, bw = b
+    return (aw * bx + ax * bw + ay * bz - az * by, aw * by - ax * bz + ay * bw + az * bx,
+            aw * bz + ax * by - ay * bx + az * bw, aw * bw - ax * bx - ay * by - az * bz)
+
+
+@njit(cache=True, inline="always")
+def _rot(c, r):
+    """The columns ``c`` (x, y, z) of a rotation times the vector ``r``."""
+    return (c[0][0] * r[0] + c[1][0] * r[1] + c[2][0] * r[2], c[0][1] * r[0] + c[1][1] * r[1] + c[2][1] * r[2],
+            c[0][2] * r[0] + c[1][2] * r[1] + c[2][2] * r[2])
+
+
+@njit(cache=True, inline="always")
+def _cross(a, b):
+    return (a[1] * b[2] - a[2] * b[1], a[2] * b[0] - a[0] * b[2], a[0] * b[1] - a[1] * b[0])
+
+
+@njit(cache=True, inline="always")
+def _front_carrier(kin, k, bp, bo, cols, bv, bw, q, qd, delta, delta_d):
+    """A front wheel's centre [m], its hub's orientation, the centre's velocity [m/s] and the hub's angular
+    velocity [rad/s] (world frame) from the base's state and the strut (``q`` [m], ``qd`` [m/s]) and
+    steering (``delta`` [rad], ``delta_d`` [rad/s]) joints; the strut's origin and axis at kin[k:k + 6]."""
+    ax = _rot(cols, (kin[k + 3], kin[k + 4], kin[k + 5]))
+    r = _rot(cols, (kin[k], kin[k + 1], kin[k + 2]))
+    r = (r[0] + q * ax[0], r[1] + q * ax[1], r[2] + q * ax[2])
+    w = _cross(bw, r)
+    z = cols[2]
+    h = 0.5 * delta
+    return ((bp[0] + r[0], bp[1] + r[1], bp[2] + r[2]), _qmul(bo, (0.0, 0.0, math.sin(h), math.cos(h))),
+            (bv[0] + w[0] + qd * ax[0], bv[1] + w[1] + qd * ax[1], bv[2] + w[2] + qd * ax[2]),
+            (bw[0] + delta_d * z[0], bw[1] + delta_d * z[1], bw[2] + delta_d * z[2]))
+
+
+@njit(cache=True)
+def carrier_states(kin, bp, bo, bv, bw, q_fl, v_fl, q_fr, v_fr, q_h, v_h, psi, v_psi, d_fl, u_fl, d_fr, u_fr, d_r,
+                   u_r):
+    """The four wheels' states as :func:`van_core` reads them, from the base's and the joints' instead of
+    ``getLinkStates``: per wheel FL, FR, RL, RR the centre [m], the orientation of its non-spinning carrier
+    (the steering hub; the rear axle), the centre's velocity [m/s] and the carrier's angular velocity
+    [rad/s], world frame. A wheel's own orientation and angular velocity are the carrier's with the spin
+    about its y axis; the step needs only the spin axis and the carrier's rotation, and the spin rate from
+    the joint.
+
+    ``kin``: :func:`pack_kinematics`; ``bp``, ``bo``, ``bv``, ``bw``: the base's position [m], orientation
+    (quaternion x, y, z, w), velocity [m/s] and angular velocity [rad/s] (``getBasePositionAndOrientation``,
+    ``getBaseVelocity``: the chassis frame is at its centre of mass); ``q_fl``, ``v_fl``, ``q_fr``, ``v_fr``:
+    the front struts [m, m/s]; ``q_h``, ``v_h``: the rear heave joint [m, m/s]; ``psi``, ``v_psi``: the rear
+    axle's roll [rad, rad/s]; ``d_fl``, ``u_fl``, ``d_fr``, ``u_fr``: the front steering joints [rad, rad/s];
+    ``d_r``, ``u_r``: the rear axle's steer joint [rad, rad/s].
+    """
+    cols = _columns(bo)
+    fl = _front_carrier(kin, K_FL, bp, bo, cols, bv, bw, q_fl, v_fl, d_fl, u_fl)
+    fr = _front_carrier(kin, K_FR, bp, bo, cols, bv, bw, q_fr, v_fr, d_fr, u_fr)
+    # rear: heave along the chassis z at the roll centre, then yaw (steer) about z, then roll about x
+    z = cols[2]
+    r = _rot(cols, (kin[K_REAR], kin[K_REAR + 1], kin[K_REAR + 2] + q_h))
+    w = _cross(bw, r)
+    ps = (bp[0] + r[0], bp[1] + r[1], bp[2] + r[2])
+    vs = (bv[0] + w[0] + v_h * z[0], bv[1] + w[1] + v_h * z[1], bv[2] + w[2] + v_h * z[2])
+    h, g = 0.5 * d_r, 0.5 * psi
+    yaw = _qmul(bo, (0.0, 0.0, math.sin(h), math.cos(h)))
+    axle = _qmul(yaw, (math.sin(g), 0.0, 0.0, math.cos(g)))
+    x_yaw = _columns(yaw)[0]
+    wa = (bw[0] + u_r * z[0] + v_psi * x_yaw[0], bw[1] + u_r * z[1] + v_psi * x_yaw[1],
+          bw[2] + u_r * z[2] + v_psi * x_yaw[2])
+    ca = _columns(axle)
+    d = _rot(ca, (kin[K_RL], kin[K_RL + 1], kin[K_RL + 2]))
+    w = _cross(wa, d)
+    rl = ((ps[0] + d[0], ps[1] + d[1], ps[2] + d[2]), axle, (vs[0] + w[0], vs[1] + w[1], vs[2] + w[2]), wa)
+    d = _rot(ca, (kin[K_RR], kin[K_RR + 1], kin[K_RR + 2]))
+    w = _cross(wa, d)
+    rr = ((ps[0] + d[0], ps[1] + d[1], ps[2] + d[2]), axle, (vs[0] + w[0], vs[1] + w[1], vs[2] + w[2]), wa)
+    return fl, fr, rl, rr
+
+
+# The fast step's constants in one array (pack_step: a header of the parts' start indices, then the tyre,
+# the step constants, the two legs, the kinematics, the ground, the rays' offsets and the tyre sides) and its
+# state in another (the steering array of pack_steer, the slip states, the outputs, and what a control block
+# sets: the drive torques, the ground's vertical velocities, the drag and its point), so that a step hands
+# numba three arrays instead of eleven and five tuples.
+(S_TP, S_VAN, S_LEG_F, S_LEG_R, S_KIN, S_GND, S_OFFSETS, S_SIDES, S_END) = range(9)
+W_CTL = 0
+W_SLIP = W_CTL + C_SIZE
+W_OUT = W_SLIP + 8
+W_DRIVE = W_OUT + OUT_SIZE
+W_GV = W_DRIVE + 4
+W_AERO_F = W_GV + 4
+W_AERO_P = W_AERO_F + 3
+W_SIZE = W_AERO_P + 3
+
+
+def pack_step(tp, van, leg_f, leg_r, kin, gnd, offsets, sides) -> tuple[np.ndarray, list[np.ndarray]]:
+    """The constants of :func:`van_step_base` as one array, and the views of its parts (in the argument
+    order): ``tp`` (:func:`pack_tyre`), ``van`` (:func:`pack_van`), ``leg_f``, ``leg_r``
+    (:func:`lumped.models.kernels.pack_leg`), ``kin`` (:func:`pack_kinematics`), ``gnd`` (:func:`pack_ground`'s
+    parameters), ``offsets`` (the rays' offsets along the heading [m]) and ``sides`` (the tyre side of each
+    wheel, :func:`fullcar_bullet.tyre.side_of`)."""
+    parts = [np.asarray(a, dtype=np.float64).ravel() for a in (tp, van, leg_f, leg_r, kin, gnd, offsets, sides)]
+    starts = np.cumsum([S_END + 1] + [a.size for a in parts])
+    packed = np.concatenate([starts.astype(np.float64)] + parts)
+    return packed, [packed[int(starts[i]):int(starts[i + 1])] for i in range(len(parts))]
+
+
+@njit(cache=True, inline="always")
+def _part(packed, k):
+    return packed[int(packed[k]):int(packed[k + 1])]
+
+
+@njit(cache=True)
+def van_step_base(packed, grid, work, q_fl, v_fl, q_fr, v_fr, q_h, v_h, psi, v_psi, w_fl, w_fr, w_rl, w_rr, d_fl,
+                  u_fl, d_fr, u_fr, d_r, u_r, bp, bo, bv, bw):
+    """One step of the van on the road looked up in the ground's description: :func:`carrier_states` from
+    the base's and the joints' states, :func:`road_from_ground` under each wheel, then :func:`van_core`.
+    Returns the eleven joint forces, the base force [N] and the base torque [N m] (about the drag's point),
+    with the tyre loads included, as :func:`van_core` does.
+
+    ``packed``: :func:`pack_step`; ``grid``: the heightfield's grid of :func:`pack_ground`; ``work``: the
+    state (``W_*``: the steering array, slip states and outputs, updated in place; the block's drive torques
+    [N m], ground velocities [m/s], drag [N] and its point [m]); ``q_fl``, ``v_fl``, ``q_fr``, ``v_fr``,
+    ``q_h``, ``v_h``, ``psi``, ``v_psi``, ``w_fl``, ``w_fr``, ``w_rl``, ``w_rr``: as in :func:`van_core`;
+    ``d_fl``, ``u_fl``, ``d_fr``, ``u_fr``, ``d_r``, ``u_r``, ``bp``, ``bo``, ``bv``, ``bw``: as in
+    :func:`carrier_states` (with their units there).
+    """
+    tp, cfg, leg_f, leg_r = _part(packed, S_TP), _part(packed, S_VAN), _part(packed, S_LEG_F), _part(packed, S_LEG_R)
+    kin, gnd, offsets, sd = _part(packed, S_KIN), _part(packed, S_GND), _part(packed, S_OFFSETS), _part(packed, S_SIDES)
+    ctl, slip, out = work[W_CTL:W_CTL + C_SIZE], work[W_SLIP:W_SLIP + 8], work[W_OUT:W_OUT + OUT_SIZE]
+    a, g, f, p = W_DRIVE, W_GV, W_AERO_F, W_AERO_P
+    (p0, o0, v0, r0), (p1, o1, v1, r1), (p2, o2, v2, r2), (p3, o3, v3, r3) = carrier_states(
+        kin, bp, bo, bv, bw, q_fl, v_fl, q_fr, v_fr, q_h, v_h, psi, v_psi, d_fl, u_fl, d_fr, u_fr, d_r, u_r)
+    road = out[OUT_ROAD:OUT_ROAD + 20]
+    length = cfg[VAN_RAY_LENGTH]
+    road_from_ground(gnd, grid, offsets, length, p0, o0, 0, road)
+    road_from_ground(gnd, grid, offsets, length, p1, o1, 1, road)
+    road_from_ground(gnd, grid, offsets, length, p2, o2, 2, road)
+    road_from_ground(gnd, grid, offsets, length, p3, o3, 3, road)
+    # the carriers do not spin: their spin angles are zero (joint_loads turns the wheel frames back by them)
+    st = (d_fl, u_fl, d_fr, u_fr, d_r, u_r, 0.0, 0.0, 0.0, 0.0)
+    joint, base_f, base_t, _ = van_core(
+        tp, cfg, leg_f, leg_r, q_fl, v_fl, q_fr, v_fr, q_h, v_h, psi, v_psi, w_fl, w_fr, w_rl, w_rr, st,
+        p0, o0, v0, r0, p1, o1, v1, r1, p2, o2, v2, r2, p3, o3, v3, r3, road,
+        (work[a], work[a + 1], work[a + 2], work[a + 3]), (work[g], work[g + 1], work[g + 2], work[g + 3]),
+        (sd[0], sd[1], sd[2], sd[3]), ctl, (work[f], work[f + 1], work[f + 2]), (work[p], work[p + 1], work[p + 2]),
+        slip, out)
+    return joint, base_f, base_t
+
+
 _F8 = types.float64
 _V3, _V4, _ARR = types.UniTuple(_F8, 3), types.UniTuple(_F8, 4), types.float64[::1]
 _STATES = (_ARR,) * 4 + (_F8,) * 12 + (types.UniTuple(_F8, 10),) + (_V3, _V4, _V3, _V3) * 4
@@ -744,8 +905,10 @@ def van_step_entry(n_rays: int):
 
 
 @lru_cache(maxsize=1)
-def van_step_ground_entry():
-    """The compiled :func:`van_step_ground` as its bare entry point (see :func:`van_step_entry`)."""
-    sig = _STATES + (_ARR, types.float64[:, ::1], _ARR) + _TAIL
-    van_step_ground.compile(sig)
-    return van_step_ground.overloads[sig].entry_point
+def van_step_base_entry():
+    """The compiled :func:`van_step_base` as its bare entry point (see :func:`van_step_entry`): three arrays,
+    eighteen joint coordinates and rates, and the base's position, orientation, velocity and angular
+    velocity as pybullet returns them."""
+    sig = (_ARR, types.float64[:, ::1], _ARR) + (_F8,) * 18 + (_V3, _V4, _V3, _V3)
+    van_step_base.compile(sig)
+    return van_step_base.overloads[sig].entry_point

@@ -1,20 +1,22 @@
 """The full-vehicle simulation: the van's multibody model in pybullet with suspension and tyre forces
 computed every step in one compiled call.
 
-One step (``VanSim.advance``) makes four pybullet calls besides ``stepSimulation``, because pybullet's cost
+One step (``VanSim.advance``) makes five pybullet calls besides ``stepSimulation``, because pybullet's cost
 is per call (each query copies the whole body state, and each joint named costs its joint record):
 
-1. ``getJointStates`` of the suspension, spin and steering joints and ``getLinkStates`` of the wheels (with
-   ``computeForwardKinematics=1``: without it the states are one step stale, pitfall 2 of the engine notes);
-2. one compiled call, :func:`fullcar_bullet.kernels.van_step_ground`, on the states unpacked from those
-   queries. It looks the road up under each wheel where a ray straight down would find it (the plane z =
-   0, or the heightfield as Bullet triangulates it, with its flat slabs; several points per wheel on a
-   heightfield), and computes every force: the struts, the rear axle and the anti-roll bars from the *same*
-   characteristic objects the lumped models use (the ``SuspensionLeg`` of the suspension set in the packed
-   form of the lumped kernels, the vehicle's ``AntiRollBar`` rates), the four tyres
-   (:mod:`fullcar_bullet.tyre`), and the steering servos. The plain implementation it must match,
-   :func:`front_strut_forces`, :func:`rear_axle_forces` and the interpreted tyre, stays here (the rigs use
-   it), and the road look-up is checked against pybullet's own ray test;
+1. ``getJointStates`` of the suspension, spin and steering joints, and the base's position, orientation and
+   velocities (``getBasePositionAndOrientation``, ``getBaseVelocity``; together cheaper than the wheels'
+   ``getLinkStates``, whose forward kinematics the step does itself, exactly: every frame of the van is
+   parallel to the chassis at zero joint angles);
+2. one compiled call, :func:`fullcar_bullet.kernels.van_step_base`, on the states unpacked from those
+   queries. It finds the wheels from the base and the joints, looks the road up under each wheel where a ray
+   straight down would find it (the plane z = 0, or the heightfield as Bullet triangulates it, with its flat
+   slabs; several points per wheel on a heightfield), and computes every force: the struts, the rear axle
+   and the anti-roll bars from the *same* characteristic objects the lumped models use (the
+   ``SuspensionLeg`` of the suspension set in the packed form of the lumped kernels, the vehicle's
+   ``AntiRollBar`` rates), the four tyres (:mod:`fullcar_bullet.tyre`), and the steering servos. The plain
+   implementation it must match, :func:`front_strut_forces`, :func:`rear_axle_forces` and the interpreted
+   tyre, stays here (the rigs use it), and the road look-up is checked against pybullet's own ray test;
 3. the tyre loads as generalised forces (:func:`fullcar_bullet.kernels.joint_loads`): a force at a wheel's
    contact point acts on the multibody as J^T F, a force or torque on each joint of the wheel's chain plus
    a wrench on the base. So all eleven joint forces (struts, heave, roll, spins with the drive and
@@ -72,22 +74,36 @@ from fullcar_bullet.kernels import (
     C_K,
     C_RATE,
     C_REF,
+    C_SIZE,
     OUT_CLEAR,
     OUT_FX,
     OUT_FY,
     OUT_FZ,
+    OUT_G,
     OUT_MZ,
+    OUT_MZV,
+    OUT_POINT,
     OUT_SERVO,
     OUT_SIZE,
     OUT_SUM_FX,
     OUT_SUM_FY,
     OUT_TRAVEL,
+    W_AERO_F,
+    W_AERO_P,
+    W_CTL,
+    W_DRIVE,
+    W_GV,
+    W_OUT,
+    W_SIZE,
+    W_SLIP,
     pack_ground,
+    pack_kinematics,
     pack_steer,
+    pack_step,
     pack_tyre,
     pack_van,
+    van_step_base_entry,
     van_step_entry,
-    van_step_ground_entry,
 )
 from fullcar_bullet.model import (
     REAR_STEER_JOINT,
@@ -259,6 +275,14 @@ def _rotate_inverse(q, v):
             r02 * v[0] + r12 * v[1] + r22 * v[2])
 
 
+def _wheel_out(out, i: int):
+    """Wheel ``i``'s world-frame tyre force [N], its point [m], the aligning torque vector [N m] and Fz [N]
+    from the step's outputs ``out`` (fullcar_bullet.kernels.OUT_*)."""
+    g, pt, m = OUT_G + 3 * i, OUT_POINT + 3 * i, OUT_MZV + 3 * i
+    return (tuple(out[g:g + 3].tolist()), tuple(out[pt:pt + 3].tolist()), tuple(out[m:m + 3].tolist()),
+            float(out[OUT_FZ + i]))
+
+
 class VanSim:
     """The van in a pybullet world, ready to step.
 
@@ -392,8 +416,11 @@ class VanSim:
             pb.resetJointState(self.body, self.spin_j[i], 0.0, v_fwd / self.rolling_radius[i],
                                physicsClientId=self.cid)
         self._measured = None  # (steps, base position, base velocity, steering joint states) of measure()
-        self._slip = np.zeros(8)  # carcass deflections ux (4), uy (4) [m] of the relaxation model
-        self._out = np.zeros(OUT_SIZE)  # the outputs of the last step (fullcar_bullet.kernels.OUT_*)
+        # the step's state in one array (fullcar_bullet.kernels.W_*), with views of its parts: the carcass
+        # deflections ux (4), uy (4) [m] of the relaxation model and the outputs of the last step (OUT_*)
+        self._work = np.zeros(W_SIZE)
+        self._slip = self._work[W_SLIP:W_SLIP + 8]
+        self._out = self._work[W_OUT:W_OUT + OUT_SIZE]
         # the energy budget of the plausibility guard (see _check_plausible): the start's kinetic energy
         self.start_z = z_cg
         self.start_energy = 0.5 * self.total_mass * (speed * speed) + 0.5 * v.mass.sprung_yaw_inertia * yaw_rate ** 2
@@ -430,24 +457,30 @@ class VanSim:
         ray_cast = self.ground.ray_cast
         gnd, grid = pack_ground(self.ground.heightfield, SLAB_LENGTH, SLAB_HALF_WIDTH)
         links = {lk.name: lk for lk in links_for(v, "van")}
+        sides = tuple(side_of(v.tyre.magic_formula, left) for left in (True, False, True, False))
+        # the constants in one array and the state in another (fullcar_bullet.kernels.pack_step, W_*): the step
+        # hands numba three arrays; the views are what the ray-cast step and the tests read
+        packed, (tp, van, leg_f, leg_r, kin, gnd, offsets, _) = pack_step(
+            pack_tyre(v, self.dt, self.ground.friction),
+            pack_van(geo.front.travel_per_q, self.front_arb.rate, rg.spring_half_track, rg.damper_half_track,
+                     rg.mount_dz, self.rear_arb.rate, self.ray_length),
+            pack_leg(self.front_leg), pack_leg(self.rear_leg), pack_kinematics(links), gnd,
+            np.array(self.ray_offsets), sides)
+        steer = self._work[W_CTL:W_CTL + C_SIZE]
+        steer[:] = pack_steer(self.dt, (_steered_inertia(links, "fl_hub"), _steered_inertia(links, "fr_hub"),
+                                        _steered_inertia(links, "rear_yaw")),
+                              (STEER_MOTOR_FORCE, STEER_MOTOR_FORCE, REAR_STEER_MOTOR_FORCE), self.aligning_torque,
+                              rg.half_track, geo.front.tilt, self.reference_step)
         return SimpleNamespace(
-            ray_cast=ray_cast, ground=gnd, grid=grid, ray_offsets=np.array(self.ray_offsets),
+            ray_cast=ray_cast, ground=gnd, grid=grid, ray_offsets=offsets, packed=packed, kinematics=kin,
             state_j=self.susp_j + self.spin_j + self.steer_j + [self.rear_steer_j], torque_j=self.torque_j,
-            wheel_l=self.wheel_l, spin_j=self.spin_j,
-            steer=pack_steer(self.dt, (_steered_inertia(links, "fl_hub"), _steered_inertia(links, "fr_hub"),
-                                       _steered_inertia(links, "rear_yaw")),
-                             (STEER_MOTOR_FORCE, STEER_MOTOR_FORCE, REAR_STEER_MOTOR_FORCE), self.aligning_torque,
-                             rg.half_track, geo.front.tilt, self.reference_step),
+            wheel_l=self.wheel_l, spin_j=self.spin_j, steer=steer,
             reference=self.reference_step, motor_j=self.steer_j + [self.rear_steer_j] + self.spin_j,
             steer_state_j=self.steer_j + [self.rear_steer_j, self.susp_j[3]],
             roll_steer=(v.front.roll_steer, v.rear.roll_steer), track_front=v.geometry.track_front,
-            van=pack_van(geo.front.travel_per_q, self.front_arb.rate, rg.spring_half_track, rg.damper_half_track,
-                         rg.mount_dz, self.rear_arb.rate, self.ray_length),
-            leg_f=pack_leg(self.front_leg), leg_r=pack_leg(self.rear_leg),
-            van_step=van_step_entry(self.rays_per_wheel) if ray_cast else van_step_ground_entry(),
-            tyre_params=pack_tyre(v, self.dt, self.ground.friction),
-            sides=tuple(side_of(v.tyre.magic_formula, left) for left in (True, False, True, False)),
-            mz_on=self.aligning_torque,
+            van=van, leg_f=leg_f, leg_r=leg_r,
+            van_step=van_step_entry(self.rays_per_wheel) if ray_cast else van_step_base_entry(),
+            tyre_params=tp, sides=sides, mz_on=self.aligning_torque,
             brake_share=[0.5 * fb * rr[0], 0.5 * fb * rr[1], 0.5 * (1.0 - fb) * rr[2], 0.5 * (1.0 - fb) * rr[3]],
             drive_share=[0.5 * rr[i] if i in driven else 0.0 for i in range(4)],
             n_rays=self.rays_per_wheel, ray_length=self.ray_length)
@@ -528,33 +561,80 @@ class VanSim:
         ctl[C_REF:C_REF + 3] = fl, fr, rs
         ctl[C_RATE:C_RATE + 3] = rate
         ctl[C_K] = 0.0
-        # --- bind everything the loop touches to locals (engine notes 3.3) ---------------------------
+        # what the block sets for the compiled step: drive torques on the driven wheels (open differential),
+        # the ground's vertical velocities (4, [m/s]; rigs whose "road" moves, zero on a road), the drag and its
+        # point
+        work = self._work
+        work[W_DRIVE:W_DRIVE + 4] = [f * self.drive_force for f in c.drive_share]
+        work[W_GV:W_GV + 4] = (0.0, 0.0, 0.0, 0.0) if ground_velocity is None else [float(g) for g in ground_velocity]
+        aero_f, aero_p = self.aero_force, self.aero_point
+        work[W_AERO_F:W_AERO_F + 3] = aero_f
+        work[W_AERO_P:W_AERO_P + 3] = aero_p
+        if c.ray_cast or c.reference:
+            self._advance_general(n)
+        else:
+            # --- the hot loop: locals only, positional pybullet arguments (engine notes 3.3) ----------------
+            get_joints, get_base, get_velocity = pb.getJointStates, pb.getBasePositionAndOrientation, pb.getBaseVelocity
+            set_motors, apply_force, apply_torque, step = (pb.setJointMotorControlArray, pb.applyExternalForce,
+                                                           pb.applyExternalTorque, pb.stepSimulation)
+            TORQUE, WORLD = pb.TORQUE_CONTROL, pb.WORLD_FRAME
+            state_j, torque_j, van, packed, grid = c.state_j, c.torque_j, c.van_step, c.packed, c.grid
+            for _ in range(n):
+                # every suspension and tyre force in one compiled call (fullcar_bullet.kernels.van_step_base),
+                # which finds the wheels from the base's state and the joints', and looks the road up under
+                # them; the joint states are unpacked here: handing numba the nested tuples cost more
+                (q_fl, v_fl, _, _), (q_fr, v_fr, _, _), (q_h, v_h, _, _), (psi, v_psi, _, _), (_, w_fl, _, _), \
+                    (_, w_fr, _, _), (_, w_rl, _, _), (_, w_rr, _, _), (d_fl, u_fl, _, _), (d_fr, u_fr, _, _), \
+                    (d_r, u_r, _, _) = get_joints(body, state_j, cid)
+                bp, bo = get_base(body, cid)
+                bv, bw = get_velocity(body, cid)
+                forces, base_f, base_t = van(packed, grid, work, q_fl, v_fl, q_fr, v_fr, q_h, v_h, psi, v_psi, w_fl,
+                                             w_fr, w_rl, w_rr, d_fl, u_fl, d_fr, u_fr, d_r, u_r, bp, bo, bv, bw)
+                # positional (pybullet matches keywords by name, about 0.3 us a call); in TORQUE_CONTROL the
+                # target and gain sequences are read and ignored, so the forces stand in for them
+                set_motors(body, torque_j, TORQUE, forces, forces, forces, forces, forces, cid)
+                apply_force(body, -1, base_f, aero_p, WORLD, cid)
+                apply_torque(body, -1, base_t, WORLD, cid)
+                step(cid)
+        self.steps += n
+        self.t = self.steps * dt
+        if n > 0:
+            o = self._out.tolist()
+            self.last_Fz, self.last_Fx, self.last_Fy = o[OUT_FZ:OUT_FZ + 4], o[OUT_FX:OUT_FX + 4], o[OUT_FY:OUT_FY + 4]
+            self.last_Mz = o[OUT_MZ:OUT_MZ + 4] if c.mz_on else [0.0] * 4
+            self.last_travel = o[OUT_TRAVEL:OUT_TRAVEL + 4]
+            self.last_clearance = o[OUT_CLEAR:OUT_CLEAR + 4]
+            self.last_force = (o[OUT_SUM_FX] + aero_f[0], o[OUT_SUM_FY] + aero_f[1])
+
+    def _advance_general(self, n: int):
+        """``n`` steps of :meth:`advance` on cast rays (``Ground(ray_cast=True)``: the wheels' link states,
+        pybullet's ``rayTestBatch`` and :func:`fullcar_bullet.kernels.van_step`) or with the reference step
+        (each tyre's force at its contact point and its aligning torque applied by pybullet), with the block's
+        controls already set."""
+        cid, body, c = self.cid, self.body, self._const
         get_joints, get_links, rays = pb.getJointStates, pb.getLinkStates, pb.rayTestBatch
+        get_base, get_velocity = pb.getBasePositionAndOrientation, pb.getBaseVelocity
         set_motors, apply_force, step = pb.setJointMotorControlArray, pb.applyExternalForce, pb.stepSimulation
         apply_torque = pb.applyExternalTorque
         TORQUE, WORLD = pb.TORQUE_CONTROL, pb.WORLD_FRAME
         state_j, torque_j, wheel_l = c.state_j, c.torque_j, c.wheel_l
         van, tp, cfg, leg_f, leg_r, sides = c.van_step, c.tyre_params, c.van, c.leg_f, c.leg_r, c.sides
-        mz_on, n_rays, L = c.mz_on, c.n_rays, c.ray_length
-        # drive: equal torques on the driven wheels (open differential)
-        drive_t = tuple(f * self.drive_force for f in c.drive_share)
-        gv = (0.0, 0.0, 0.0, 0.0) if ground_velocity is None else tuple(float(g) for g in ground_velocity)
-        slip, out = self._slip, self._out
-        aero_f, aero_p = self.aero_force, self.aero_point
-        ray_cast, gnd, grid, offsets, reference = c.ray_cast, c.ground, c.grid, c.ray_offsets, c.reference
+        mz_on, n_rays, L, packed, grid = c.mz_on, c.n_rays, c.ray_length, c.packed, c.grid
+        work, ctl, slip, out = self._work, c.steer, self._slip, self._out
+        w = work.tolist()
+        drive_t, gv = tuple(w[W_DRIVE:W_DRIVE + 4]), tuple(w[W_GV:W_GV + 4])
+        aero_f, aero_p = tuple(w[W_AERO_F:W_AERO_F + 3]), tuple(w[W_AERO_P:W_AERO_P + 3])
+        ray_cast, reference = c.ray_cast, c.reference
         for _ in range(n):
-            js = get_joints(body, state_j, physicsClientId=cid)
-            ls = get_links(body, wheel_l, computeLinkVelocity=1, computeForwardKinematics=1, physicsClientId=cid)
-            # every suspension and tyre force in one compiled call (fullcar_bullet.kernels.van_step_ground,
-            # which also looks the road up under the wheels, or van_step on cast rays) on the states it
-            # needs, unpacked here: handing numba the whole nested tuples cost more than the forces
+            js = get_joints(body, state_j, cid)
             (q_fl, v_fl, _, _), (q_fr, v_fr, _, _), (q_h, v_h, _, _), (psi, v_psi, _, _), \
                 (a_fl, w_fl, _, _), (a_fr, w_fr, _, _), (a_rl, w_rl, _, _), (a_rr, w_rr, _, _), \
                 (d_fl, u_fl, _, _), (d_fr, u_fr, _, _), (d_r, u_r, _, _) = js
-            st = (d_fl, u_fl, d_fr, u_fr, d_r, u_r, a_fl, a_fr, a_rl, a_rr)
-            (p0, o0, _, _, _, _, v0, r0), (p1, o1, _, _, _, _, v1, r1), (p2, o2, _, _, _, _, v2, r2), \
-                (p3, o3, _, _, _, _, v3, r3) = ls
             if ray_cast:  # rays straight down from the wheel centres (spread along the heading if n_rays > 1)
+                ls = get_links(body, wheel_l, 1, 1, cid)
+                st = (d_fl, u_fl, d_fr, u_fr, d_r, u_r, a_fl, a_fr, a_rl, a_rr)
+                (p0, o0, _, _, _, _, v0, r0), (p1, o1, _, _, _, _, v1, r1), (p2, o2, _, _, _, _, v2, r2), \
+                    (p3, o3, _, _, _, _, v3, r3) = ls
                 if n_rays == 1:
                     frm = [p0, p1, p2, p3]
                     to = [(x, y, z - L) for x, y, z in frm]
@@ -564,11 +644,13 @@ class VanSim:
                     tp, cfg, leg_f, leg_r, q_fl, v_fl, q_fr, v_fr, q_h, v_h, psi, v_psi, w_fl, w_fr, w_rl, w_rr, st,
                     p0, o0, v0, r0, p1, o1, v1, r1, p2, o2, v2, r2, p3, o3, v3, r3, rays(frm, to, physicsClientId=cid),
                     drive_t, gv, sides, ctl, aero_f, aero_p, slip, out)
-            else:
-                joint_forces, base_f, base_t, wheels = van(
-                    tp, cfg, leg_f, leg_r, q_fl, v_fl, q_fr, v_fr, q_h, v_h, psi, v_psi, w_fl, w_fr, w_rl, w_rr, st,
-                    p0, o0, v0, r0, p1, o1, v1, r1, p2, o2, v2, r2, p3, o3, v3, r3, gnd, grid, offsets, drive_t, gv,
-                    sides, ctl, aero_f, aero_p, slip, out)
+            else:  # the road looked up (fullcar_bullet.kernels.van_step_base); the tyres' loads are in ``out``
+                bp, bo = get_base(body, cid)
+                bv, bw = get_velocity(body, cid)
+                joint_forces, base_f, base_t = van(packed, grid, work, q_fl, v_fl, q_fr, v_fr, q_h, v_h, psi, v_psi,
+                                                   w_fl, w_fr, w_rl, w_rr, d_fl, u_fl, d_fr, u_fr, d_r, u_r, bp, bo, bv,
+                                                   bw)
+                wheels = [_wheel_out(out, i) for i in range(4)]
             set_motors(body, torque_j, TORQUE, forces=joint_forces, physicsClientId=cid)
             if reference:  # each tyre at its contact point, the drag at the CG
                 for link, (force, point, torque, fz) in zip(wheel_l, wheels):
@@ -581,15 +663,6 @@ class VanSim:
                 apply_force(body, -1, base_f, aero_p, WORLD, physicsClientId=cid)
                 apply_torque(body, -1, base_t, WORLD, physicsClientId=cid)
             step(physicsClientId=cid)
-        self.steps += n
-        self.t = self.steps * dt
-        if n > 0:
-            o = out.tolist()
-            self.last_Fz, self.last_Fx, self.last_Fy = o[OUT_FZ:OUT_FZ + 4], o[OUT_FX:OUT_FX + 4], o[OUT_FY:OUT_FY + 4]
-            self.last_Mz = o[OUT_MZ:OUT_MZ + 4] if mz_on else [0.0] * 4
-            self.last_travel = o[OUT_TRAVEL:OUT_TRAVEL + 4]
-            self.last_clearance = o[OUT_CLEAR:OUT_CLEAR + 4]
-            self.last_force = (o[OUT_SUM_FX] + aero_f[0], o[OUT_SUM_FY] + aero_f[1])
 
     def steering_torques(self) -> tuple[float, float]:
         """The actuator torques [N m] the steering applied to the front wheels FL, FR in the last step: the

@@ -1,5 +1,6 @@
-"""The full car's compiled step (fullcar_bullet.kernels.van_step) against the plain implementation, and
-the road it looks up (van_step_ground) against pybullet's ray test.
+"""The full car's compiled step (fullcar_bullet.kernels.van_step) against the plain implementation, the
+road it looks up and the wheels it finds from the base's state (van_step_base) against pybullet's ray test
+and forward kinematics.
 
 Evidence kind: reference comparison on recorded states. A steered, braked van on a heightfield (several
 rays per wheel, wheels lifting over the bumps) and on the flat (one ray) is stopped at several instants;
@@ -27,7 +28,7 @@ from fullcar_bullet import kernels as K
 from fullcar_bullet import world
 from fullcar_bullet._bullet import pb
 from fullcar_bullet.kernels import wheel_force
-from fullcar_bullet.sim import Ground, VanSim, front_strut_forces, rear_axle_forces
+from fullcar_bullet.sim import Ground, VanSim, _wheel_out, front_strut_forces, rear_axle_forces
 from lumped.vehicle.description import load_vehicle
 from lumped.vehicle.suspension_set import AxleSetting, SuspensionSet
 
@@ -113,6 +114,16 @@ def _args(sim: VanSim, js, ls):
     for s in ls:
         args += [s[0], s[1], s[6], s[7]]
     return args
+
+
+def _base_args(sim: VanSim, js):
+    """The joint and base states as kernels.van_step_base reads them (VanSim's joint order)."""
+    (bp, bo), (bv, bw) = (pb.getBasePositionAndOrientation(sim.body, physicsClientId=sim.cid),
+                          pb.getBaseVelocity(sim.body, physicsClientId=sim.cid))
+    q = [j[0] for j in js]
+    v = [j[1] for j in js]
+    return (q[0], v[0], q[1], v[1], q[2], v[2], q[3], v[3], v[4], v[5], v[6], v[7], q[8], v[8], q[9], v[9], q[10],
+            v[10], bp, bo, bv, bw)
 
 
 def _compiled(sim: VanSim, js, ls, hits, drive, slip):
@@ -224,6 +235,42 @@ def test_ground_lookup_matches_the_ray_test_on_a_road(vehicle):
         sim.close()
 
 
+def test_wheel_states_from_the_base_are_pybullets_link_states(vehicle):
+    """kernels.carrier_states (the wheels from the base's state and the joints', what the step uses instead
+    of getLinkStates) against pybullet's own forward kinematics, on recorded states of a steered, braked van
+    rolling over a heightfield (struts, rear heave, roll and roll steer all moving): the wheel centres and
+    their velocities, and the wheels' orientations and angular velocities (the carrier's with the spin about
+    its y axis), to round-off."""
+    field = 0.03 * np.sin(1.1 * (-5.0 + 0.05 * np.arange(500)))[:, None] * np.linspace(-1.0, 1.0, 25)[None, :]
+    sim = VanSim(vehicle, NONLINEAR, 1e-3, ground=Ground(world.HeightfieldSpec(x0=-5.0, y0=-3.0, dx=0.05, dy=0.25,
+                                                                              h=field)), speed=12.0)
+    try:
+        c = sim._const
+        worst = np.zeros(4)
+        moved = np.zeros(11)
+        for k in range(14):
+            _drive(sim, k)
+            js = pb.getJointStates(sim.body, c.state_j, physicsClientId=sim.cid)
+            ls = pb.getLinkStates(sim.body, c.wheel_l, computeLinkVelocity=1, computeForwardKinematics=1,
+                                  physicsClientId=sim.cid)
+            a = _base_args(sim, js)
+            wheels = K.carrier_states(c.kinematics, *a[18:], *a[:8], *a[12:18])
+            for i, (p, o, v, w) in enumerate(wheels):
+                phi, phid = js[4 + i][:2]
+                orn = np.array(K._qmul(o, (0.0, math.sin(0.5 * phi), 0.0, math.cos(0.5 * phi))))
+                axis = K._columns(o)[1]
+                err = [np.max(np.abs(np.subtract(p, ls[i][0]))),
+                       min(np.max(np.abs(orn - ls[i][1])), np.max(np.abs(orn + ls[i][1]))),
+                       np.max(np.abs(np.subtract(v, ls[i][6]))),
+                       np.max(np.abs(np.add(w, np.multiply(phid, axis)) - ls[i][7]))]
+                worst = np.maximum(worst, err)
+            moved = np.maximum(moved, np.abs([j[0] for j in js]))
+        assert np.all(worst < [1e-13, 1e-13, 1e-12, 1e-11]), worst  # [m], [-], [m/s], [rad/s]
+        assert np.all(moved[[0, 1, 2, 3, 8, 9, 10]] > 1e-4), moved  # every joint of the chains was exercised
+    finally:
+        sim.close()
+
+
 def test_tyre_loads_as_joint_forces_are_bullets_jacobian_transpose(vehicle):
     """kernels.joint_loads against J^T (G, M) with the Jacobians pybullet itself computes
     (calculateJacobian, whose columns a floating base's multibody gets in the base frame), wheel by wheel
@@ -241,14 +288,17 @@ def test_tyre_loads_as_joint_forces_are_bullets_jacobian_transpose(vehicle):
         for k in range(12):
             _drive(sim, k)
             js, ls, hits, slip = _state_now(sim)
-            ctl = K.pack_steer(sim.dt, (1.0, 1.0, 1.0), (0.0, 0.0, 0.0), True, sim.geometry.rear.half_track,
-                               sim.geometry.front.tilt)
-            out = np.zeros(K.OUT_SIZE)
+            # the step as it runs: the wheels from the base's state, the road looked up
+            work = np.zeros(K.W_SIZE)
+            work[K.W_CTL:K.W_CTL + K.C_SIZE] = K.pack_steer(sim.dt, (1.0, 1.0, 1.0), (0.0, 0.0, 0.0), True,
+                                                            sim.geometry.rear.half_track, sim.geometry.front.tilt)
+            work[K.W_SLIP:K.W_SLIP + 8] = slip
             aero_f, aero_p = (-310.0, 12.0, 0.0), tuple(ls[0][0])
-            step = K.van_step_ground_entry()
-            joint, base_f, base_t, wheels = step(*_args(sim, js, ls), c.ground, c.grid, c.ray_offsets,
-                                                 (0.0, 0.0, 310.0, 310.0), (0.0,) * 4, c.sides, ctl, aero_f, aero_p,
-                                                 np.array(slip), out)
+            work[K.W_DRIVE:K.W_DRIVE + 4] = (0.0, 0.0, 310.0, 310.0)
+            work[K.W_AERO_F:K.W_AERO_F + 3], work[K.W_AERO_P:K.W_AERO_P + 3] = aero_f, aero_p
+            joint, base_f, base_t = K.van_step_base_entry()(c.packed, c.grid, work, *_base_args(sim, js))
+            out = work[K.W_OUT:K.W_OUT + K.OUT_SIZE]
+            wheels = [_wheel_out(out, i) for i in range(4)]
             q_all = [pb.getJointState(sim.body, j, physicsClientId=sim.cid)[0] for j in range(n)]
             base = pb.getBasePositionAndOrientation(sim.body, physicsClientId=sim.cid)[1]
             to_base = np.array(pb.getMatrixFromQuaternion(base)).reshape(3, 3).T
