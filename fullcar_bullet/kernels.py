@@ -111,7 +111,10 @@ def magic_formula(p, fz, kappa, ta, side):
     ey = (p[PEY1] + p[PEY2] * dfz) * (1.0 - p[PEY3] * _sgn(ay)) * p[LEY]
     if ey > 1.0:
         ey = 1.0
-    kya = p[PKY1] * fz0 * math.sin(2.0 * math.atan(fz / (p[PKY2] * fz0))) * p[LKY]
+    # sin(2 atan(x)) = 2 x / (1 + x^2) and cos(atan(x)) = 1 / sqrt(1 + x^2): the same values with fewer
+    # transcendental calls (the tyre is most of the compiled step's arithmetic)
+    xk = fz / (p[PKY2] * fz0)
+    kya = p[PKY1] * fz0 * (2.0 * xk / (1.0 + xk * xk)) * p[LKY]
     by = kya / (cy * muy * fz)
     svy = fz * (p[PVY1] + p[PVY2] * dfz) * p[LVY] * p[LMUY]
     fy0 = muy * fz * math.sin(_mf(by, ey, ay, cy)) + svy
@@ -119,16 +122,21 @@ def magic_formula(p, fz, kappa, ta, side):
     e = p[REX1] + p[REX2] * dfz
     if e > 1.0:
         e = 1.0
-    b = p[RBX1] * math.cos(math.atan(p[RBX2] * kappa)) * p[LXAL]
+    xk = p[RBX2] * kappa
+    b = p[RBX1] / math.sqrt(1.0 + xk * xk) * p[LXAL]
     fx = fx0 * math.cos(_mf(b, e, ta + p[RHX1], p[RCX1])) / math.cos(_mf(b, e, p[RHX1], p[RCX1]))
     shyk = p[RHY1] + p[RHY2] * dfz
     e = p[REY1] + p[REY2] * dfz
     if e > 1.0:
         e = 1.0
-    b = p[RBY1] * math.cos(math.atan(p[RBY2] * (ta - p[RBY3]))) * p[LYKA]
+    xk = p[RBY2] * (ta - p[RBY3])
+    b = p[RBY1] / math.sqrt(1.0 + xk * xk) * p[LYKA]
     fyp = fy0 * math.cos(_mf(b, e, kappa + shyk, p[RCY1])) / math.cos(_mf(b, e, shyk, p[RCY1]))
-    fy = fyp + (muy * fz * (p[RVY1] + p[RVY2] * dfz) * math.cos(math.atan(p[RVY4] * ta))
-                * math.sin(p[RVY5] * math.atan(p[RVY6] * kappa)) * p[LVYKA])
+    fy = fyp
+    if p[RVY6] != 0.0:  # the kappa-induced side force S_Vyk (zero, and skipped, when RVY6 is)
+        xk = p[RVY4] * ta
+        fy += (muy * fz * (p[RVY1] + p[RVY2] * dfz) / math.sqrt(1.0 + xk * xk)
+               * math.sin(p[RVY5] * math.atan(p[RVY6] * kappa)) * p[LVYKA])
     # aligning torque: pneumatic trail, residual torque, arm of Fx
     r0 = p[R0]
     cos_a = 1.0 / math.sqrt(1.0 + ta * ta)
@@ -145,7 +153,8 @@ def magic_formula(p, fz, kappa, ta, side):
     ar_eq = math.atan(math.sqrt(math.tan(ar) ** 2 + kk)) * _sgn(ar)
     t = fz * (p[QDZ1] + p[QDZ2] * dfz) * p[LTR] * r0 / p[FNOMIN] * math.cos(_mf(bt, et, at_eq, ct)) * cos_a
     br = p[QBZ9] * p[LKY] / lmuy + p[QBZ10] * by * cy
-    mzr = fz * r0 * (p[QDZ6] + p[QDZ7] * dfz) * p[LRES] * lmuy * cos_a * math.cos(math.atan(br * ar_eq))
+    xk = br * ar_eq
+    mzr = fz * r0 * (p[QDZ6] + p[QDZ7] * dfz) * p[LRES] * lmuy * cos_a / math.sqrt(1.0 + xk * xk)
     mz = -t * fyp + mzr + r0 * (p[SSZ1] + p[SSZ2] * fy / p[FNOMIN]) * p[LS] * fx
     if side < 0.0:
         return fx, -fy, -mz
@@ -211,7 +220,8 @@ def wheel_force(p, contact, px, py, pz, qx, qy, qz, qw, vx, vy, vz, wx, wy, wz, 
     f = fz if fz > p[FZ_FLOOR] else p[FZ_FLOOR]
     dfz = (f - fz0) / fz0
     sig_k = f * (p[PTX1] + p[PTX2] * dfz) * math.exp(-p[PTX3] * dfz) * r0 / p[FNOMIN] * p[LSGKP]
-    sig_a = p[PTY1] * math.sin(2.0 * math.atan(f / (p[PTY2] * fz0))) * r0 * fz0 / p[FNOMIN] * p[LSGAL]
+    xa = f / (p[PTY2] * fz0)
+    sig_a = p[PTY1] * (2.0 * xa / (1.0 + xa * xa)) * r0 * fz0 / p[FNOMIN] * p[LSGAL]  # sin(2 atan(x))
     avx = abs(v_long)
     ux = (ux + dt * v_sx) / (1.0 + dt * avx / sig_k)
     uy = (uy + dt * v_lat) / (1.0 + dt * avx / sig_a)
