@@ -24,6 +24,7 @@ feed-forward, limited by the driveline (tractive force, wheel power) and the bra
 
 from __future__ import annotations
 
+import bisect
 import math
 from dataclasses import dataclass, field
 
@@ -92,11 +93,17 @@ class PathTracker:
     path: Path
     index: int = 0
 
+    def __post_init__(self):
+        # the path as Python floats: the walk reads a few points per update, and numpy's scalar indexing
+        # and arithmetic cost several times as much
+        self._x, self._y, self._s = self.path.x.tolist(), self.path.y.tolist(), self.path.s.tolist()
+        self._curvature = self.path.curvature.tolist()
+
     def locate(self, px: float, py: float):
         """(s [m], lateral offset of (px, py) from the path [m, left of the path positive], path heading
         [rad], index) at the projection of the point onto the path."""
         p = self.path
-        x, y, n = p.x, p.y, p.x.size
+        x, y, n = self._x, self._y, len(self._x)
         i = self.index
 
         def d2(j):
@@ -119,7 +126,7 @@ class PathTracker:
         tx, ty = ex / seg, ey / seg
         u = (px - x[a]) * tx + (py - y[a]) * ty
         lateral = -(px - x[a]) * ty + (py - y[a]) * tx
-        s = float(p.s[a]) + u
+        s = self._s[a] + u
         return s, lateral, math.atan2(ty, tx), i
 
     def curvature_at(self, s: float) -> float:
@@ -127,9 +134,9 @@ class PathTracker:
         p = self.path
         if p.closed:
             s %= p.length
-        j = int(np.searchsorted(p.s, s))
-        j = min(max(j, 0), p.s.size - 1)
-        return float(p.curvature[j])
+        j = bisect.bisect_left(self._s, s)  # numpy's searchsorted (side "left") on the list
+        j = min(max(j, 0), len(self._s) - 1)
+        return self._curvature[j]
 
 
 def wrap_angle(a: float) -> float:

@@ -461,6 +461,11 @@ def load_manoeuvre(name_or_path: str | Path | dict) -> Manoeuvre:
 # ------------------------------------------------------------------------------------------------------
 # ISO 3888 courses
 
+# Corners further than this [m] inside a lane's boundaries are inside it without clipping the outline's edges;
+# the margin is far above the round-off of the clipping, so the quick answer is always the clipping's.
+OUTLINE_INSIDE = 1e-9
+
+
 @dataclass(frozen=True)
 class Gate:
     """A gated lane from x0 to x1 [m] between boundaries y_right < y_left [m]; ``cones`` indexes the course's
@@ -524,7 +529,6 @@ class Course:
         along x [m].
         """
         from scipy.interpolate import CubicSpline
-        from scipy.sparse import diags
 
         n = int(math.ceil((x1 - x0) / spacing)) + 1
         x = np.linspace(x0, x1, n)
@@ -541,11 +545,9 @@ class Course:
                 raise ValueError(f"lane {g.x0:.1f}-{g.x1:.1f} m is too narrow for the vehicle and margin")
             lb[w] = g.y_right + inset
             ub[w] = g.y_left - inset
-        d2 = diags([np.ones(n - 2), -2.0 * np.ones(n - 2), np.ones(n - 2)], [0, 1, 2], shape=(n - 2, n)) / h ** 2
         centre = self.centre_line(x)[0]
-        reg = 1e-6  # a tiny pull to the lane centres makes the optimum unique (d2 has a null space)
-        hess = (d2.T @ d2 + reg * diags([np.ones(n)], [0])).tocsr()
-        y = _box_qp(hess, reg * centre, lb, ub, np.clip(centre, lb, ub))
+        reg = 1e-6  # a tiny pull to the lane centres makes the optimum unique (D2 has a null space)
+        y = _box_qp(_bending_hessian(n, h, reg), reg * centre, lb, ub, np.clip(centre, lb, ub))
         spline = CubicSpline(x, y)
 
         def f(xs):
@@ -558,9 +560,15 @@ class Course:
         order around it; the body outline) crosses. Every edge is clipped to each gated lane; y varies
         linearly along an edge, so the part of it beyond a boundary is an interval, and every cone whose
         share (half-way to its neighbours) overlaps that interval counts."""
-        pts = np.asarray(corners, float)
+        pts = np.asarray(corners, float).tolist()
         hit: set[int] = set()
-        for (xa, ya), (xb, yb) in zip(pts, np.roll(pts, -1, axis=0)):
+        xs, ys = [p[0] for p in pts], [p[1] for p in pts]
+        x_lo, x_hi, y_lo, y_hi = min(xs), max(xs), min(ys), max(ys)
+        # the usual case, first: every corner, and so the whole outline, well inside each lane it overlaps
+        if all(g.x1 < x_lo or g.x0 > x_hi or (g.y_right + OUTLINE_INSIDE < y_lo and y_hi < g.y_left - OUTLINE_INSIDE)
+               for g in self.gates):
+            return hit
+        for (xa, ya), (xb, yb) in zip(pts, pts[1:] + pts[:1]):
             if xb < xa:
                 xa, ya, xb, yb = xb, yb, xa, ya
             for g in self.gates:
@@ -584,20 +592,60 @@ class Course:
         return min(cones, key=lambda k: abs(self.cones[k, 0] - px))
 
 
-def _box_qp(hess, b, lb, ub, y, max_iter: int = 500):
-    """min 1/2 y'Hy - b'y subject to lb <= y <= ub (H sparse, positive definite): projected Newton with an
-    Armijo search along the projection arc (Bertsekas 1982). Ends when the iterate stops moving."""
-    from scipy.sparse.linalg import spsolve
+def _bending_hessian(n: int, h: float, reg: float) -> np.ndarray:
+    """D2^T D2 + reg I, D2 the (n - 2, n) second-difference matrix (1, -2, 1) / h^2 on a grid of spacing ``h``
+    [m]: a pentadiagonal matrix, as its diagonals (3, n): row k holds H[i, i + k] (zero-padded at the end).
+    ``n``: the number of grid points; ``reg``: the diagonal term [1/m^4]."""
+    d = np.zeros((3, n))
+    w = 1.0 / h ** 4
+    for k, c in enumerate((1.0, -2.0, 1.0)):  # row r of D2 has c_k at column r + k
+        for l, e in enumerate((1.0, -2.0, 1.0)):
+            if l >= k:  # H[r + k, r + l] += c_k c_l for each of the n - 2 rows r
+                d[l - k, k:k + n - 2] += w * c * e
+    d[0] += reg
+    return d
+
+
+def _band_dot(band, v):
+    """The symmetric pentadiagonal matrix of diagonals ``band`` (:func:`_bending_hessian`) times ``v``."""
+    out = band[0] * v
+    out[:-1] += band[1, :-1] * v[1:]
+    out[1:] += band[1, :-1] * v[:-1]
+    out[:-2] += band[2, :-2] * v[2:]
+    out[2:] += band[2, :-2] * v[:-2]
+    return out
+
+
+def _free_band(band, free):
+    """The rows and columns ``free`` (indices, increasing) of the pentadiagonal matrix ``band``, in the upper
+    banded form of scipy.linalg.solveh_banded: removing rows and columns of a band matrix leaves one of the
+    same bandwidth, as two kept indices at most two apart in the new numbering were at most two apart in
+    the old."""
+    m = free.size
+    ab = np.zeros((3, m))
+    ab[2] = band[0, free]
+    gap = np.diff(free)
+    ab[1, 1:] = np.where(gap == 1, band[1, free[:-1]], np.where(gap == 2, band[2, free[:-1]], 0.0))
+    ab[0, 2:] = np.where(free[2:] - free[:-2] == 2, band[2, free[:-2]], 0.0)
+    return ab
+
+
+def _box_qp(band, b, lb, ub, y, max_iter: int = 500):
+    """min 1/2 y'Hy - b'y subject to lb <= y <= ub (H symmetric positive definite and pentadiagonal, given as
+    its diagonals ``band``, :func:`_bending_hessian`): projected Newton with an Armijo search along the
+    projection arc (Bertsekas 1982), each Newton step a banded Cholesky solve on the free variables. Ends
+    when the iterate stops moving."""
+    from scipy.linalg import solveh_banded
 
     def f(v):
-        return 0.5 * v @ (hess @ v) - b @ v
+        return 0.5 * v @ _band_dot(band, v) - b @ v
 
     for _ in range(max_iter):
-        g = hess @ y - b
+        g = _band_dot(band, y) - b
         active = ((y <= lb + 1e-12) & (g > 0.0)) | ((y >= ub - 1e-12) & (g < 0.0))
-        free = ~active
+        free = np.flatnonzero(~active)
         d = np.zeros_like(y)
-        d[free] = spsolve(hess[free][:, free].tocsc(), -g[free])
+        d[free] = solveh_banded(_free_band(band, free), -g[free], check_finite=False)
         t, f0 = 1.0, f(y)
         while True:
             y_new = np.clip(y + t * d, lb, ub)
@@ -671,6 +719,5 @@ def outline_corners(x: float, y: float, yaw: float, outline: tuple[float, float,
     """The four corners (4, 2) [m] of the body rectangle ``outline`` (see :func:`body_outline`) at CG position
     (x, y) [m] and yaw [rad], in order around the rectangle (front left, front right, rear right, rear left)."""
     xf, xr, hw = outline
-    local = np.array([(xf, hw), (xf, -hw), (xr, -hw), (xr, hw)])
     c, s = math.cos(yaw), math.sin(yaw)
-    return np.column_stack([x + c * local[:, 0] - s * local[:, 1], y + s * local[:, 0] + c * local[:, 1]])
+    return np.array([(x + c * u - s * v, y + s * u + c * v) for u, v in ((xf, hw), (xf, -hw), (xr, -hw), (xr, hw))])
