@@ -358,13 +358,13 @@ class VanSim:
         v, geo = self.vehicle, self.geometry
         links = links_for(v, "van")
         hf = self.ground.heightfield
-        if hf is None:
-            self.ground_id = world.add_plane(self.cid)
-        elif not self.ground.ray_cast:
-            # the step looks the road up in the grid itself (kernels.road_from_ground); nothing in Bullet
-            # touches the ground (the van has no collision shapes), so the heightfield body, whose set-up
-            # took a tenth of a 20 s ride run, is not built
+        if not self.ground.ray_cast:
+            # the step looks the road up itself (kernels.road_from_ground); nothing in Bullet touches the
+            # ground (the van has no collision shapes), so no ground body is built: a heightfield's set-up
+            # took a tenth of a 20 s ride run, even the plane's a third of a lane change's set-up
             self.ground_id = None
+        elif hf is None:
+            self.ground_id = world.add_plane(self.cid)
         else:
             self.ground_id = world.add_heightfield(self.cid, hf)
             world.add_flat_slab(self.cid, hf.x0 - SLAB_LENGTH, hf.x0, SLAB_HALF_WIDTH)
@@ -415,7 +415,9 @@ class VanSim:
             v_fwd = vxw * math.cos(ang) + vyw * math.sin(ang)
             pb.resetJointState(self.body, self.spin_j[i], 0.0, v_fwd / self.rolling_radius[i],
                                physicsClientId=self.cid)
-        self._measured = None  # (steps, base position, base velocity, steering joint states) of measure()
+        # (steps, base position, orientation, velocity, angular velocity, joint states) as measure() read them:
+        # set_controls and the next advance's first step use them instead of asking again
+        self._measured = None
         # the step's state in one array (fullcar_bullet.kernels.W_*), with views of its parts: the carcass
         # deflections ux (4), uy (4) [m] of the relaxation model and the outputs of the last step (OUT_*)
         self._work = np.zeros(W_SIZE)
@@ -438,7 +440,7 @@ class VanSim:
         self.last_clearance = [-fz / v.tyre.vertical_stiffness for fz in loads]
         self.last_force = (0.0, 0.0)
         self._prepare_rays()
-        self._const = self._loop_constants()
+        self._const = self._loop_constants({lk.name: lk for lk in links})
 
     def _prepare_rays(self):
         v, n = self.vehicle, self.rays_per_wheel
@@ -447,8 +449,9 @@ class VanSim:
         self.ray_offsets = (0.0,) if n == 1 else tuple(h * (2.0 * k / (n - 1) - 1.0) for k in range(n))
         self.ray_length = v.tyre.unloaded_radius + RAY_MARGIN
 
-    def _loop_constants(self) -> SimpleNamespace:
-        """Everything the step loop reads, computed once (attribute look-ups cost ~25 % of the RTF)."""
+    def _loop_constants(self, links: dict) -> SimpleNamespace:
+        """Everything the step loop reads, computed once (attribute look-ups cost ~25 % of the RTF);
+        ``links``: the van's links by name."""
         v, geo = self.vehicle, self.geometry
         rg = geo.rear
         fb = v.driveline.brake_balance_front
@@ -456,7 +459,6 @@ class VanSim:
         driven = (0, 1) if v.driveline.driven_axle == "front" else (2, 3)
         ray_cast = self.ground.ray_cast
         gnd, grid = pack_ground(self.ground.heightfield, SLAB_LENGTH, SLAB_HALF_WIDTH)
-        links = {lk.name: lk for lk in links_for(v, "van")}
         sides = tuple(side_of(v.tyre.magic_formula, left) for left in (True, False, True, False))
         # the constants in one array and the state in another (fullcar_bullet.kernels.pack_step, W_*): the step
         # hands numba three arrays; the views are what the ray-cast step and the tests read
@@ -512,7 +514,7 @@ class VanSim:
         self.brake_force = max(0.0, float(brake_force))
         if update_aero:
             if self._measured is not None and self._measured[0] == self.steps:  # measure() read them
-                pos, vel = self._measured[1], self._measured[2]
+                pos, vel = self._measured[1], self._measured[3]
             else:
                 pos, _ = pb.getBasePositionAndOrientation(self.body, physicsClientId=self.cid)
                 vel, _ = pb.getBaseVelocity(self.body, physicsClientId=self.cid)
@@ -538,8 +540,10 @@ class VanSim:
         # once per block (held at zero speed with the brake torque as their limit, solved implicitly by
         # Bullet: the wheels lock without chatter; a motor with zero torque costs nothing, an active one
         # costs Bullet's constraint solver, about 0.3-0.5x a bare step)
-        if self._measured is not None and self._measured[0] == self.steps:  # measure() read them
-            steer_states = self._measured[3]
+        measured = self._measured if self._measured is not None and self._measured[0] == self.steps else None
+        if measured is not None:  # measure() read them at this step
+            js = measured[5]
+            steer_states = (js[8], js[9], js[10], js[3])
         else:
             steer_states = pb.getJointStates(body, c.steer_state_j, physicsClientId=cid)
         (fl, _, *_), (fr, _, *_), (rs, _, *_), (psi0, vpsi0, *_) = steer_states
@@ -579,15 +583,22 @@ class VanSim:
                                                            pb.applyExternalTorque, pb.stepSimulation)
             TORQUE, WORLD = pb.TORQUE_CONTROL, pb.WORLD_FRAME
             state_j, torque_j, van, packed, grid = c.state_j, c.torque_j, c.van_step, c.packed, c.grid
+            # the first step's states: what measure() read at this step, if it did
+            ahead = None if measured is None else measured[1:]
             for _ in range(n):
+                if ahead is None:
+                    js = get_joints(body, state_j, cid)
+                    bp, bo = get_base(body, cid)
+                    bv, bw = get_velocity(body, cid)
+                else:
+                    bp, bo, bv, bw, js = ahead
+                    ahead = None
                 # every suspension and tyre force in one compiled call (fullcar_bullet.kernels.van_step_base),
                 # which finds the wheels from the base's state and the joints', and looks the road up under
                 # them; the joint states are unpacked here: handing numba the nested tuples cost more
                 (q_fl, v_fl, _, _), (q_fr, v_fr, _, _), (q_h, v_h, _, _), (psi, v_psi, _, _), (_, w_fl, _, _), \
                     (_, w_fr, _, _), (_, w_rl, _, _), (_, w_rr, _, _), (d_fl, u_fl, _, _), (d_fr, u_fr, _, _), \
-                    (d_r, u_r, _, _) = get_joints(body, state_j, cid)
-                bp, bo = get_base(body, cid)
-                bv, bw = get_velocity(body, cid)
+                    (d_r, u_r, _, _) = js
                 forces, base_f, base_t = van(packed, grid, work, q_fl, v_fl, q_fr, v_fr, q_h, v_h, psi, v_psi, w_fl,
                                              w_fr, w_rl, w_rr, d_fl, u_fl, d_fr, u_fr, d_r, u_r, bp, bo, bv, bw)
                 # positional (pybullet matches keywords by name, about 0.3 us a call); in TORQUE_CONTROL the
@@ -722,32 +733,33 @@ class VanSim:
                                   "suspension set's scale factors and the time step")
 
     def measure(self) -> Measurement:
-        """The state after the last step (a few extra pybullet calls; call it at the sample rate)."""
+        """The state after the last step (four pybullet queries; call it at the sample rate)."""
         cid, body = self.cid, self.body
-        pos, orn = pb.getBasePositionAndOrientation(body, physicsClientId=cid)
-        vel, omg = pb.getBaseVelocity(body, physicsClientId=cid)
-        if not all(math.isfinite(c) for c in pos + orn + vel + omg):
+        pos, orn = pb.getBasePositionAndOrientation(body, cid)
+        vel, omg = pb.getBaseVelocity(body, cid)
+        # one test for all thirteen: a non-finite component makes the sum non-finite
+        if not math.isfinite(sum(pos) + sum(orn) + sum(vel) + sum(omg)):
             raise SimulationError(f"the full car diverged at t = {self.t:.3f} s (non-finite body state)")
         roll, pitch, yaw = euler_from_quaternion(orn)
         p, q, _ = _rotate_inverse(orn, omg)
-        self._check_plausible(pos, vel, (p, q, omg[2]), pitch)
         r = omg[2]  # yaw velocity about the vertical (ISO 8855 intermediate axes); p, q about the body axes
-        steer_states = pb.getJointStates(body, self._const.steer_state_j, physicsClientId=cid)
-        steer = (steer_states[0][0], steer_states[1][0])
-        rear_steer = steer_states[2][0]
+        self._check_plausible(pos, vel, (p, q, r), pitch)
+        js = pb.getJointStates(body, self._const.state_j, cid)
         # what set_controls and the next advance read at this step (the same state: no extra queries)
-        self._measured = (self.steps, pos, vel, steer_states)
-        ls = pb.getLinkStates(body, self.wheel_l, computeForwardKinematics=1, physicsClientId=cid)
-        poses = tuple(tuple(s[4]) + tuple(s[5]) for s in ls)
+        self._measured = (self.steps, pos, orn, vel, omg, js)
+        (_, _, _, _, c0, q0), (_, _, _, _, c1, q1), (_, _, _, _, c2, q2), (_, _, _, _, c3, q3) = pb.getLinkStates(
+            body, self.wheel_l, 0, 1, cid)
         fx, fy = self.last_force
         cy, sy = math.cos(yaw), math.sin(yaw)
         m = self.total_mass
-        lift = tuple(0.0 if f > 0.0 else 1.0 for f in self.last_Fz)
+        f0, f1, f2, f3 = fz = tuple(self.last_Fz)
         return Measurement(
-            t=self.t, position=tuple(pos), orientation=tuple(orn), roll=roll, pitch=pitch, yaw=yaw,
-            roll_rate=p, pitch_rate=q, yaw_rate=r, velocity=tuple(vel), speed=math.hypot(vel[0], vel[1]),
-            ax=(fx * cy + fy * sy) / m, ay=(-fx * sy + fy * cy) / m, steer=steer,
-            Fz=tuple(self.last_Fz), Fx=tuple(self.last_Fx), Fy=tuple(self.last_Fy),
-            travel=tuple(self.last_travel), wheel_lift=lift, clearance=tuple(self.last_clearance),
-            wheel_poses=poses, rear_steer=rear_steer)
+            t=self.t, position=pos, orientation=orn, roll=roll, pitch=pitch, yaw=yaw,
+            roll_rate=p, pitch_rate=q, yaw_rate=r, velocity=vel, speed=math.hypot(vel[0], vel[1]),
+            ax=(fx * cy + fy * sy) / m, ay=(-fx * sy + fy * cy) / m, steer=(js[8][0], js[9][0]),
+            Fz=fz, Fx=tuple(self.last_Fx), Fy=tuple(self.last_Fy), travel=tuple(self.last_travel),
+            wheel_lift=(0.0 if f0 > 0.0 else 1.0, 0.0 if f1 > 0.0 else 1.0, 0.0 if f2 > 0.0 else 1.0,
+                        0.0 if f3 > 0.0 else 1.0),
+            clearance=tuple(self.last_clearance), wheel_poses=(c0 + q0, c1 + q1, c2 + q2, c3 + q3),
+            rear_steer=js[10][0])
 

@@ -11,6 +11,7 @@ centring in x, y and z.
 from __future__ import annotations
 
 import math
+import threading
 from dataclasses import dataclass
 
 import numpy as np
@@ -27,11 +28,24 @@ class ModelError(SuspoptError, ValueError):
     """The loaded multibody model does not match what the simulation expects (e.g. a missing joint)."""
 
 
+# Released clients kept for the next connect(): a new DIRECT client costs about 15 ms (a DLC run's set-up is
+# a tenth of its step loop), resetSimulation about 2 ms, and it rebuilds the dynamics world from nothing, so a
+# reused client starts from the same state as a new one. At most POOL_SIZE are kept; the lock guards the list
+# (a warm-up thread may create a van beside the main thread).
+POOL_SIZE = 2
+_pool: list[int] = []
+_pool_lock = threading.Lock()
+
+
 def connect(dt: float) -> int:
-    """A new headless (DIRECT) physics client with gravity and a fixed step ``dt`` [s]."""
+    """A headless (DIRECT) physics client with an empty world, gravity and a fixed step ``dt`` [s]: a
+    released one (:func:`disconnect`) if there is one, else a new one."""
     from lumped.vehicle.description import GRAVITY
 
-    cid = pb.connect(pb.DIRECT)
+    with _pool_lock:
+        cid = _pool.pop() if _pool else None
+    if cid is None or not pb.isConnected(physicsClientId=cid):
+        cid = pb.connect(pb.DIRECT)
     pb.resetSimulation(physicsClientId=cid)
     pb.setGravity(0.0, 0.0, -GRAVITY, physicsClientId=cid)
     pb.setPhysicsEngineParameter(fixedTimeStep=dt, numSubSteps=0, deterministicOverlappingPairs=1,
@@ -40,10 +54,22 @@ def connect(dt: float) -> int:
 
 
 def disconnect(cid: int) -> None:
-    """Disconnect pybullet client ``cid``; an already closed client is no error.
+    """Release pybullet client ``cid``: its world is emptied and the client kept for the next
+    :func:`connect` (up to POOL_SIZE of them), else disconnected; an already released or closed client is no
+    error.
 
     ``cid``: the pybullet client id.
     """
+    try:
+        pb.resetSimulation(physicsClientId=cid)  # free the world now; connect() resets it again anyway
+    except pb.error:
+        return
+    with _pool_lock:
+        if cid in _pool:
+            return
+        if len(_pool) < POOL_SIZE:
+            _pool.append(cid)
+            return
     try:
         pb.disconnect(physicsClientId=cid)
     except pb.error:
