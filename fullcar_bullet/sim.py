@@ -429,6 +429,7 @@ class VanSim:
         self.steer_to = [float(steer[0]), float(steer[1])]
         self.drive_force = 0.0
         self.brake_force = 0.0
+        self._brakes = None  # the brake torques [N m] the spin joints' motors were last set to
         self.aero_force = (0.0, 0.0, 0.0)
         self.aero_point = (x0, y0, z_cg)
         # outputs of the last step
@@ -558,9 +559,10 @@ class VanSim:
             pb.setJointMotorControlArray(body, c.motor_j, pb.VELOCITY_CONTROL, targetVelocities=rate + [0.0] * 4,
                                          forces=[STEER_MOTOR_FORCE] * 2 + [REAR_STEER_MOTOR_FORCE] + brakes,
                                          physicsClientId=cid)
-        else:
+        elif brakes != self._brakes:  # the motors keep their setting: sent only when it changes
             pb.setJointMotorControlArray(body, c.spin_j, pb.VELOCITY_CONTROL, targetVelocities=[0.0] * 4,
                                          forces=brakes, physicsClientId=cid)
+            self._brakes = brakes
         ctl = c.steer
         ctl[C_REF:C_REF + 3] = fl, fr, rs
         ctl[C_RATE:C_RATE + 3] = rate

@@ -76,6 +76,18 @@ def disconnect(cid: int) -> None:
         pass
 
 
+def close_pool() -> None:
+    """Disconnect the released clients :func:`disconnect` keeps (the next :func:`connect` makes a new one)."""
+    with _pool_lock:
+        idle = list(_pool)
+        _pool.clear()
+    for cid in idle:
+        try:
+            pb.disconnect(physicsClientId=cid)
+        except pb.error:
+            pass
+
+
 def add_plane(cid: int) -> int:
     """A flat ground plane at z = 0 (the rays hit it; there is no other contact).
 

@@ -98,9 +98,15 @@ def test_halving_the_step_changes_peak_roll_by_less_than_2_percent(vehicle, stat
 
 
 def test_runs_are_bit_identical(vehicle):
+    """Two runs in one process, the first on a new pybullet client, the second on the same client reused
+    (fullcar_bullet.world keeps released clients): the same bits."""
+    from fullcar_bullet import world
+
     susp = SuspensionSet("nonlinear", front=AxleSetting(damper="nonlinear"),
                          rear=AxleSetting(spring="nonlinear", damper="nonlinear"))
+    world.close_pool()
     a = run_manoeuvre("iso3888_1_dlc", susp, vehicle=vehicle, dt=2e-3, shorten=0.3)
+    assert len(world._pool) == 1
     b = run_manoeuvre("iso3888_1_dlc", susp, vehicle=vehicle, dt=2e-3, shorten=0.3)
     assert a.summary == b.summary
     for name in a.signals:
