@@ -72,7 +72,6 @@ from fullcar_bullet import world
 from fullcar_bullet._bullet import pb
 from fullcar_bullet.kernels import (
     C_K,
-    C_RATE,
     C_REF,
     C_SIZE,
     OUT_CLEAR,
@@ -547,7 +546,7 @@ class VanSim:
             steer_states = (js[8], js[9], js[10], js[3])
         else:
             steer_states = pb.getJointStates(body, c.steer_state_j, physicsClientId=cid)
-        (fl, _, *_), (fr, _, *_), (rs, _, *_), (psi0, vpsi0, *_) = steer_states
+        fl, fr, rs, (psi0, vpsi0) = steer_states[0][0], steer_states[1][0], steer_states[2][0], steer_states[3][:2]
         eps_f, eps_r = c.roll_steer
         block = n * dt
         # roll steer: the front wheels out of the turn by eps_f x suspension roll, the rear axle into it
@@ -563,19 +562,15 @@ class VanSim:
             pb.setJointMotorControlArray(body, c.spin_j, pb.VELOCITY_CONTROL, targetVelocities=[0.0] * 4,
                                          forces=brakes, physicsClientId=cid)
             self._brakes = brakes
-        ctl = c.steer
-        ctl[C_REF:C_REF + 3] = fl, fr, rs
-        ctl[C_RATE:C_RATE + 3] = rate
-        ctl[C_K] = 0.0
-        # what the block sets for the compiled step: drive torques on the driven wheels (open differential),
-        # the ground's vertical velocities (4, [m/s]; rigs whose "road" moves, zero on a road), the drag and its
-        # point
+        # what the block sets for the compiled step, each part in one assignment: the steering ramp (start
+        # angles, rates, step count), the drive torques on the driven wheels (open differential), the ground's
+        # vertical velocities (4, [m/s]; rigs whose "road" moves, zero on a road), the drag and its point
         work = self._work
-        work[W_DRIVE:W_DRIVE + 4] = [f * self.drive_force for f in c.drive_share]
-        work[W_GV:W_GV + 4] = (0.0, 0.0, 0.0, 0.0) if ground_velocity is None else [float(g) for g in ground_velocity]
+        work[W_CTL + C_REF:W_CTL + C_K + 1] = (fl, fr, rs, *rate, 0.0)
+        d = self.drive_force
         aero_f, aero_p = self.aero_force, self.aero_point
-        work[W_AERO_F:W_AERO_F + 3] = aero_f
-        work[W_AERO_P:W_AERO_P + 3] = aero_p
+        gv = (0.0, 0.0, 0.0, 0.0) if ground_velocity is None else ground_velocity
+        work[W_DRIVE:W_SIZE] = (*[f * d for f in c.drive_share], *gv, *aero_f, *aero_p)
         if c.ray_cast or c.reference:
             self._advance_general(n)
         else:
@@ -612,7 +607,7 @@ class VanSim:
         self.steps += n
         self.t = self.steps * dt
         if n > 0:
-            o = self._out.tolist()
+            o = self._out[:OUT_SUM_FY + 1].tolist()
             self.last_Fz, self.last_Fx, self.last_Fy = o[OUT_FZ:OUT_FZ + 4], o[OUT_FX:OUT_FX + 4], o[OUT_FY:OUT_FY + 4]
             self.last_Mz = o[OUT_MZ:OUT_MZ + 4] if c.mz_on else [0.0] * 4
             self.last_travel = o[OUT_TRAVEL:OUT_TRAVEL + 4]
