@@ -10,9 +10,12 @@ model). Printed, each over several runs:
   <= 2.5), with the median of the per-block ratios, which a short burst of load moves less;
 * whole run / bare step: the wall time of ``run_manoeuvre`` (set-up, URDF, racing line, driver, sampling,
   the record) without the interleaved bare steps, over the bare cost of its steps (target <= 3.5);
-* Bullet's step inside the run (``stepSimulation`` of the driven van, timed around each call: the steering
-  and brake motors, joint limits and the applied forces make it dearer than the free fall), and the rest
-  of the step loop (the pybullet queries, force calls and the compiled forces) as the difference;
+* Bullet's step inside the run (``stepSimulation`` of the driven van, timed around each call in one more
+  run, as the timers cost a few per cent of the loop: the applied forces, the brake motors and our code
+  between the steps, which evicts Bullet's data from the caches, make it dearer than the free fall), and
+  the rest of the step loop (the pybullet queries, force calls and the compiled forces) as the difference;
+* the same two ratios in CPU time of the thread (``time.thread_time``): a neighbour that takes the core
+  mid-block inflates the wall time of one side only, the CPU time of neither;
 * the real-time factors.
 
 With ``--reference`` it also times the reference step (``VanSim(reference_step=True)`` on a ray-cast
@@ -44,34 +47,40 @@ TARGET_LOOP = 2.5
 TARGET_WHOLE = 3.5
 
 
-def timed_run(vehicle, suspension, dt: float, bare: VanSim, reference: bool = False) -> dict:
+def timed_run(vehicle, suspension, dt: float, bare: VanSim, reference: bool = False, inner: bool = False) -> dict:
     """One DLC with the bare steps interleaved: simulated time [s], wall time of the run without the bare
-    steps [s], time inside ``VanSim.advance`` [s], time of the bare steps [s] and the per-block ratios;
-    ``reference`` runs the reference step (see the module doc). ``vehicle``: the vehicle; ``suspension``: the
-    set; ``dt``: physics step [s]; ``bare``: the van whose bare steps are timed."""
-    spent, bare_t, ratios, inner = [0.0], [0.0], [], [0.0]
+    steps [s], time inside ``VanSim.advance`` [s], time of the bare steps [s] and the per-block ratios, and
+    the same in CPU time of the thread [s]; ``reference`` runs the reference step (see the module doc);
+    ``inner`` also times Bullet's step inside the run (a timer around each call, which itself costs a few
+    per cent of the step loop, so the headline runs go without it). ``vehicle``: the vehicle;
+    ``suspension``: the set; ``dt``: physics step [s]; ``bare``: the van whose bare steps are timed."""
+    spent, bare_t, ratios, inside = [0.0], [0.0], [], [0.0]
+    spent_cpu, bare_cpu = [0.0], [0.0]
     original = VanSim.advance
     step, cid = pb.stepSimulation, bare.cid
-    perf = time.perf_counter
+    perf, cpu = time.perf_counter, time.thread_time
 
     def timed_step(*args, **kwargs):
         t0 = perf()
         step(*args, **kwargs)
-        inner[0] += perf() - t0
+        inside[0] += perf() - t0
 
     def advance(self, n, ground_velocity=None):
-        t0 = perf()
+        c0, t0 = cpu(), perf()
         original(self, n, ground_velocity)
-        t1 = perf()
+        c1, t1 = cpu(), perf()
         for _ in range(n):
             step(physicsClientId=cid)
-        t2 = perf()
+        c2, t2 = cpu(), perf()
         spent[0] += t1 - t0
         bare_t[0] += t2 - t1
+        spent_cpu[0] += c1 - c0
+        bare_cpu[0] += c2 - c1
         ratios.append((t1 - t0) / (t2 - t1))
 
     VanSim.advance = advance
-    pb.stepSimulation = timed_step
+    if inner:
+        pb.stepSimulation = timed_step
     sim_of = runner._Context.sim
     if reference:
         def reference_sim(self, **kw):
@@ -81,15 +90,17 @@ def timed_run(vehicle, suspension, dt: float, bare: VanSim, reference: bool = Fa
 
         runner._Context.sim = reference_sim
     try:
-        t0 = perf()
+        c0, t0 = cpu(), perf()
         rec = run_manoeuvre("iso3888_1_dlc", suspension, vehicle=vehicle, dt=dt)
         wall = perf() - t0 - bare_t[0]
+        wall_cpu = cpu() - c0 - bare_cpu[0]
     finally:
         VanSim.advance = original
         pb.stepSimulation = step
         runner._Context.sim = sim_of
     return {"sim": float(rec.t[-1] - rec.t[0]), "wall": wall, "loop": spent[0], "bare": bare_t[0],
-            "inner": inner[0], "block_ratio": statistics.median(ratios)}
+            "inner": inside[0], "block_ratio": statistics.median(ratios), "wall_cpu": wall_cpu,
+            "loop_cpu": spent_cpu[0], "bare_cpu": bare_cpu[0]}
 
 
 def ride_against_lane_change(vehicle, suspension, dt: float, runs: int) -> None:
@@ -143,15 +154,16 @@ def main(argv=None) -> None:
     try:
         timed_run(vehicle, suspension, args.dt, bare)  # warm-up (imports, kernels from the cache)
         runs = [timed_run(vehicle, suspension, args.dt, bare) for _ in range(args.runs)]
+        split = timed_run(vehicle, suspension, args.dt, bare, inner=True)
         if args.reference:
             timed_run(vehicle, suspension, args.dt, bare, reference=True)  # warm-up of the rays' kernel
-            ref = [timed_run(vehicle, suspension, args.dt, bare, reference=True) for _ in range(args.runs)]
+            ref = [timed_run(vehicle, suspension, args.dt, bare, reference=True, inner=True) for _ in range(args.runs)]
     finally:
         bare.close()
     med = {k: statistics.median(r[k] for r in runs) for k in runs[0]}
     loop = statistics.median(r["loop"] / r["bare"] for r in runs)
     whole = statistics.median(r["wall"] / r["bare"] for r in runs)
-    inner = statistics.median(r["inner"] / r["bare"] for r in runs)
+    inner = split["inner"] / split["bare"]
     steps = med["sim"] / args.dt
     print(f"ISO 3888-1 DLC at 80 km/h, dt = {args.dt * 1e3:g} ms, {med['sim']:.2f} s simulated, "
           f"median of {args.runs} runs")
@@ -159,7 +171,13 @@ def main(argv=None) -> None:
           f"target <= {TARGET_LOOP}: {'met' if loop <= TARGET_LOOP else 'NOT met'})")
     print(f"  whole run_manoeuvre / bare         {whole:5.2f}  (target <= {TARGET_WHOLE}: "
           f"{'met' if whole <= TARGET_WHOLE else 'NOT met'})")
-    print(f"  of the step loop: Bullet's step in the run {inner:5.2f} x bare, the rest {loop - inner:5.2f} x bare")
+    split_loop = split["loop"] / split["bare"]
+    print(f"  of the step loop (one more run, with a timer around each stepSimulation: {split_loop:5.2f} x bare): "
+          f"Bullet's step in the run {inner:5.2f} x bare, the rest {split_loop - inner:5.2f} x bare")
+    loop_cpu = statistics.median(r["loop_cpu"] / r["bare_cpu"] for r in runs)
+    whole_cpu = statistics.median(r["wall_cpu"] / r["bare_cpu"] for r in runs)
+    print(f"  the same in CPU time of the thread (not slowed by a neighbour taking the core): step loop / bare "
+          f"{loop_cpu:5.2f}, whole run / bare {whole_cpu:5.2f}")
     for name, key in (("whole run_manoeuvre", "wall"), ("step loop", "loop"), ("bare stepSimulation", "bare")):
         print(f"  {name:22s} RTF {med['sim'] / med[key]:6.1f}  ({1e6 * med[key] / steps:6.1f} us/step)")
     if args.reference:

@@ -30,7 +30,11 @@ is per call (each query copies the whole body state, and each joint named costs 
    about the steering axis taken off, so the steering follows its ramp as a velocity motor would and the
    tyre moments reach the body through it. An active Bullet motor puts a constraint into Bullet's solver,
    which cost 0.3-0.5x a bare step; the brakes remain friction motors (velocity motors at zero speed with
-   the brake torque as their limit, set once per control block), active only while braking.
+   the brake torque as their limit, sent when a control block changes them), active only while braking.
+
+:meth:`VanSim.measure` reads the joints and the base at the sample rate, and the next block's first step
+uses what it read. With the road looked up, nothing in Bullet touches the ground, so no ground body is
+built; ``docs/performance.md`` has the measured costs of each call.
 
 ``reference_step=True`` runs the straightforward step the fast one is checked against: each tyre's force
 applied at its contact point and its aligning torque on the wheel, the steering by Bullet's velocity
