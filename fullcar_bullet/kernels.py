@@ -659,12 +659,16 @@ def road_from_ground(g, grid, offsets, length, pos, orn, i, road):
     horizontal heading (from its orientation quaternion ``orn``), against the ground ``g``, ``grid``
     (:func:`pack_ground`): a ray hits where the ground lies within its length below its start."""
     px, py, pz = pos
+    n_rays = len(offsets)
+    if g[G_KIND] == GROUND_PLANE:  # every ray finds z = 0 with the normal up, wherever it starts
+        n_hit = n_rays if pz - length < 0.0 < pz else 0
+        _road_row(road, i, n_hit, n_rays, 0.0, 0.0, 0.0, float(n_hit))
+        return
     qx, qy, qz, qw = orn
     ax = 2.0 * (qx * qy - qw * qz)
     ay = 1.0 - 2.0 * (qx * qx + qz * qz)
     h = math.sqrt(ax * ax + ay * ay)
     hx, hy = ay / h, -ax / h  # horizontal heading = spin axis x z_world
-    n_rays = len(offsets)
     n_hit = 0
     hz = nx = ny = nz = 0.0
     for k in range(n_rays):
