@@ -1,7 +1,7 @@
 """The full-vehicle simulation: the van's multibody model in pybullet with suspension and tyre forces
 computed every step in one compiled call.
 
-One step (``VanSim.advance``) makes five pybullet calls besides ``stepSimulation``, because pybullet's cost
+One step (``VanSim.advance``) makes six pybullet calls besides ``stepSimulation``, because pybullet's cost
 is per call (each query copies the whole body state, and each joint named costs its joint record):
 
 1. ``getJointStates`` of the suspension, spin and steering joints, and the base's position, orientation and
@@ -602,7 +602,7 @@ class VanSim:
                     (d_r, u_r, _, _) = js
                 forces, base_f, base_t = van(packed, grid, work, q_fl, v_fl, q_fr, v_fr, q_h, v_h, psi, v_psi, w_fl,
                                              w_fr, w_rl, w_rr, d_fl, u_fl, d_fr, u_fr, d_r, u_r, bp, bo, bv, bw)
-                # positional (pybullet matches keywords by name, about 0.3 us a call); in TORQUE_CONTROL the
+                # positional (pybullet matches keywords by name, 0.3-0.6 us a call); in TORQUE_CONTROL the
                 # target and gain sequences are read and ignored, so the forces stand in for them
                 set_motors(body, torque_j, TORQUE, forces, forces, forces, forces, forces, cid)
                 apply_force(body, -1, base_f, aero_p, WORLD, cid)
