@@ -33,7 +33,7 @@ from fullcar_bullet.manoeuvres import (
 from fullcar_bullet.model import VanGeometry, check_dt
 from fullcar_bullet.run_record import RunHeader, RunRecord
 from fullcar_bullet.sampling import UNITS, Session, basic_metrics
-from fullcar_bullet.sim import Ground, VanSim
+from fullcar_bullet.sim import S_POS, S_T, Ground, VanSim, euler_from_quaternion
 from fullcar_bullet.tyre import MagicFormulaTyre
 from fullcar_bullet.urdf import urdf_text
 from fullcar_bullet.world import road_heightfield
@@ -133,12 +133,12 @@ class _Context:
         return VanSim(self.vehicle, self.suspension, self.dt,
                       rays_per_wheel=self.m["simulation"]["rays_per_wheel"], **kw)
 
-    def advance(self, sim: VanSim, delta: float, drive: float, brake: float) -> None:
+    def advance(self, sim: VanSim, delta: float, drive: float, brake: float, steps: int | None = None) -> None:
         """Set the road-wheel angles for the bicycle angle ``delta`` [rad] (Ackermann), the drive and brake
-        commands [N at the wheels], and run the physics to the next sample."""
+        commands [N at the wheels], and run the physics for ``steps`` steps (None: to the next sample)."""
         left, right = self.steer(delta)
         sim.set_controls(left, right, drive, brake)
-        sim.advance(self.n)
+        sim.advance(self.n if steps is None else steps)
 
     def steer(self, delta: float) -> tuple[float, float]:
         v = self.vehicle
@@ -179,8 +179,14 @@ def _software() -> dict:
 def _course(m) -> float:
     """Direction of the CG velocity [rad] (the heading at very low speed): the driver predicts along it, so a
     steady sideslip angle does not bias the steering."""
-    vx, vy = m.velocity[0], m.velocity[1]
-    return math.atan2(vy, vx) if vx * vx + vy * vy > 0.25 else m.yaw
+    return _course_of(m.velocity, m.orientation)
+
+
+def _course_of(velocity, orientation) -> float:
+    """:func:`_course` of the CG ``velocity`` [m/s] (world x, y, ...) and the body's ``orientation``
+    (quaternion x, y, z, w)."""
+    vx, vy = velocity[0], velocity[1]
+    return math.atan2(vy, vx) if vx * vx + vy * vy > 0.25 else euler_from_quaternion(orientation)[2]
 
 
 def _finish(ctx: _Context, summary: dict) -> RunRecord:
@@ -434,25 +440,39 @@ def _run_ride(ctx: _Context) -> RunRecord:
     speed_ctl = ctx.speed_controller()
     t_max = 10.0 + 2.0 * (x_end - x0) / speed
     reason = "road completed"
-    # driver and speed controller at 100 Hz as in the other manoeuvres; the samples (500 Hz) only record
+    # driver and speed controller at 100 Hz as in the other manoeuvres, one control block of the physics
+    # each; the 500 Hz samples are taken inside the blocks' step loops (VanSim.record_samples)
     every = max(1, int(round(CONTROL_DT / ctx.sample_dt)))
-    k = 0
+    block = every * ctx.n
+    samples = sim.record_samples(ctx.n)
+    ratio = v.steering.ratio
+    checked = 0  # samples checked for the end of the run
     try:
         while True:
-            meas = sim.measure()
-            if k % every == 0:
-                delta = driver.steer(meas.position[0], meas.position[1], _course(meas), meas.speed)
-                drive, brake = speed_ctl(speed, meas.speed, every * ctx.sample_dt)
-            k += 1
-            session.sample(meas, delta * v.steering.ratio, speed, driver.lateral_error)
-            if meas.position[0] >= x_end:
+            t, pos, orn, vel = samples.latest
+            speed_now = math.hypot(vel[0], vel[1])
+            delta = driver.steer(pos[0], pos[1], _course_of(vel, orn), speed_now)
+            drive, brake = speed_ctl(speed, speed_now, every * ctx.sample_dt)
+            session.control(t, delta * ratio, speed, driver.lateral_error)
+            # the run ends at the first sample past the road's end (or the time limit)
+            rows = samples.rows[checked:samples.n]
+            end = (rows[:, S_POS] >= x_end) | (rows[:, S_T] > t_max)
+            if end.any():
+                i = int(end.argmax())
+                reason = "road completed" if rows[i, S_POS] >= x_end else "time limit"
+                samples.n = checked + i + 1
                 break
-            if meas.t > t_max:
-                reason = "time limit"
-                break
-            ctx.advance(sim, delta, drive, brake)
+            checked = samples.n
+            if checked >= session.block_samples:
+                _take_samples(sim, session)
+                checked = 0
+            ctx.advance(sim, delta, drive, brake, block)
+    except SimulationError:
+        session.add_samples(sim.take_samples()[0])  # the samples before the failure
+        raise
     finally:
         sim.close()
+    _take_samples(sim, session)
     session.flush()
     t, sig = ctx.collected("roll", "roll_rate", "ay", "Fz")
     summary = basic_metrics(t, sig)
@@ -465,6 +485,15 @@ def _run_ride(ctx: _Context) -> RunRecord:
         summary.update(evaluate_ride(partial, v, stretch))
     summary["passed"] = reason == "road completed"
     return _finish(ctx, summary)
+
+
+def _take_samples(sim: VanSim, session: Session) -> None:
+    """Hand the samples ``sim`` took inside its step loop to ``session``; SimulationError (after the samples
+    before it) if one of them fails the plausibility guard."""
+    cols, error = sim.take_samples()
+    session.add_samples(cols)
+    if error is not None:
+        raise error
 
 
 def _reseed(road: dict, seed: int | None) -> dict:

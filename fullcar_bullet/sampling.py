@@ -24,13 +24,17 @@ EXTRA_SIGNALS: dict[str, tuple[str, tuple[int, ...]]] = {
 UNITS = {name: unit for name, (unit, _) in {**SIGNALS, **EXTRA_SIGNALS}.items()}
 
 
-def ltr(fz) -> float:
-    """Lateral load transfer ratio (sum right - sum left) / total [-] (record.SIGNALS["ltr"]).
+def ltr(fz):
+    """Lateral load transfer ratio (sum right - sum left) / total [-] (record.SIGNALS["ltr"]), 0 where the
+    total is not positive.
 
-    ``fz``: the four wheel loads [N] FL, FR, RL, RR.
+    ``fz``: the four wheel loads [N] FL, FR, RL, RR (shape (4,), or (n, 4) for n samples: an array of n).
     """
-    total = fz[0] + fz[1] + fz[2] + fz[3]
-    return (fz[1] + fz[3] - fz[0] - fz[2]) / total if total > 0.0 else 0.0
+    fz = np.asarray(fz, dtype=float)
+    total = fz[..., 0] + fz[..., 1] + fz[..., 2] + fz[..., 3]
+    on = total > 0.0
+    r = np.where(on, (fz[..., 1] + fz[..., 3] - fz[..., 0] - fz[..., 2]) / np.where(on, total, 1.0), 0.0)
+    return float(r) if r.ndim == 0 else r
 
 
 class Session:
@@ -48,6 +52,7 @@ class Session:
         self.blocks: list[RecordBlock] = []
         self.events: list[dict] = []
         self._rows: list[tuple] = []
+        self._controls: list[tuple] = []  # (t, handwheel, target speed, lateral error) of control()
         self._yaw_prev = None
         self._yaw_offset = 0.0
         self.t_offset = 0.0
@@ -63,6 +68,7 @@ class Session:
         if self._rows or self.blocks:
             self.t_offset = t_end_previous + self.header.sample_dt
         self._yaw_prev = None
+        self._controls = []
         self.event(0.0, "segment", label=label)
 
     def event(self, t: float, kind: str, **info) -> None:
@@ -101,31 +107,73 @@ class Session:
             return float(self.blocks[-1].t[-1])
         return 0.0
 
+    def control(self, t: float, steer_handwheel: float, target_speed: float, lateral_error: float) -> None:
+        """The driver's outputs from time ``t`` on, for the samples of :meth:`add_samples` (each sample gets
+        those of the last control at or before its time).
+
+        ``t``: time in the current segment [s]; ``steer_handwheel``: handwheel angle [rad]; ``target_speed``:
+        the speed controller's target [m/s]; ``lateral_error``: distance of the CG from the reference path [m]
+        (left positive).
+        """
+        self._controls.append((t, steer_handwheel, target_speed, lateral_error))
+
+    def add_samples(self, cols: dict) -> None:
+        """Add a block of samples taken inside the step loop (:meth:`fullcar_bullet.sim.VanSim.take_samples`'
+        columns), with the driver's outputs of :meth:`control`.
+
+        ``cols``: :class:`~fullcar_bullet.sim.Measurement`'s fields as arrays, one row per sample.
+        """
+        t = cols["t"]
+        if not t.size:
+            return
+        self.flush()
+        ctl = np.array(self._controls, dtype=float).reshape(-1, 4)
+        i = np.searchsorted(ctl[:, 0], t, side="right") - 1
+        if i[0] < 0:
+            raise ValueError(f"a sample at t = {t[0]:.3f} s precedes the first control (Session.control)")
+        self._controls = self._controls[i[-1]:]
+        # the yaw continued across +-pi as sample() does it, from the last sample before
+        yaw = cols["yaw"]
+        d = np.diff(yaw, prepend=yaw[0] if self._yaw_prev is None else self._yaw_prev)
+        turns = np.where(d > math.pi, -2.0 * math.pi, np.where(d < -math.pi, 2.0 * math.pi, 0.0))
+        offset = np.cumsum(np.concatenate(([self._yaw_offset], turns)))[1:]
+        self._yaw_prev, self._yaw_offset = float(yaw[-1]), float(offset[-1])
+        self._block(self.t_offset + t, cols, yaw + offset, ctl[i, 1], ctl[i, 2], ctl[i, 3])
+
     def flush(self) -> None:
+        """Hand the samples of :meth:`sample` not yet recorded to the record (and the recorder) as one block."""
         if not self._rows:
             return
         rows, self._rows = self._rows, []
         ms = [r[1] for r in rows]
+        cols = {k: np.array([getattr(m, k) for m in ms], dtype=float)
+                for k in ("position", "orientation", "roll", "pitch", "yaw", "roll_rate", "pitch_rate", "yaw_rate",
+                          "velocity", "ax", "ay", "speed", "steer", "Fz", "Fx", "Fy", "travel", "wheel_lift",
+                          "clearance", "wheel_poses")}
+        self._block(np.array([r[0] for r in rows]), cols, np.array([r[2] for r in rows]),
+                    np.array([r[3] for r in rows]), np.array([r[4] for r in rows]), np.array([r[5] for r in rows]))
+
+    def _block(self, t, c, yaw, steer_handwheel, target_speed, lateral_error) -> None:
+        """Record one block: times ``t`` [s] on the run's axis, the columns ``c`` (Measurement's fields as
+        arrays), the continued ``yaw`` [rad] and the driver's outputs per sample."""
+        pos, fz, steer = c["position"], c["Fz"], c["steer"]
         sig = {
-            "x": [m.position[0] for m in ms], "y": [m.position[1] for m in ms], "z": [m.position[2] for m in ms],
-            "roll": [m.roll for m in ms], "pitch": [m.pitch for m in ms], "yaw": [r[2] for r in rows],
-            "roll_rate": [m.roll_rate for m in ms], "pitch_rate": [m.pitch_rate for m in ms],
-            "yaw_rate": [m.yaw_rate for m in ms], "ax": [m.ax for m in ms], "ay": [m.ay for m in ms],
-            "speed": [m.speed for m in ms], "steer_handwheel": [r[3] for r in rows],
-            "steer_road_wheel": [0.5 * (m.steer[0] + m.steer[1]) for m in ms],
-            "Fz": [m.Fz for m in ms], "Fx": [m.Fx for m in ms], "Fy": [m.Fy for m in ms],
-            "travel": [m.travel for m in ms], "wheel_lift": [m.wheel_lift for m in ms],
-            "ltr": [ltr(m.Fz) for m in ms], "lateral_error": [r[5] for r in rows],
+            "x": pos[:, 0], "y": pos[:, 1], "z": pos[:, 2], "roll": c["roll"], "pitch": c["pitch"], "yaw": yaw,
+            "roll_rate": c["roll_rate"], "pitch_rate": c["pitch_rate"], "yaw_rate": c["yaw_rate"], "ax": c["ax"],
+            "ay": c["ay"], "speed": c["speed"], "steer_handwheel": steer_handwheel,
+            "steer_road_wheel": 0.5 * (steer[:, 0] + steer[:, 1]), "Fz": fz, "Fx": c["Fx"], "Fy": c["Fy"],
+            "travel": c["travel"], "wheel_lift": c["wheel_lift"],
+            "ltr": ltr(fz), "lateral_error": lateral_error,
             # one array call per block (per sample, numpy's scalar overhead cost a tenth of a ride run)
-            "sideslip": sideslip_angle([m.velocity[0] for m in ms], [m.velocity[1] for m in ms], [m.yaw for m in ms]),
-            "target_speed": [r[4] for r in rows], "wheel_clearance": [m.clearance for m in ms],
-            "steer_left": [m.steer[0] for m in ms], "steer_right": [m.steer[1] for m in ms],
+            "sideslip": np.atleast_1d(sideslip_angle(c["velocity"][:, 0], c["velocity"][:, 1], c["yaw"])),
+            "target_speed": target_speed, "wheel_clearance": c["clearance"],
+            "steer_left": steer[:, 0], "steer_right": steer[:, 1],
         }
         block = RecordBlock(
-            t=np.array([r[0] for r in rows]),
-            signals={k: np.asarray(v, dtype=float) for k, v in sig.items()},
-            body_pose=np.array([m.position + m.orientation for m in ms]),
-            wheel_poses=np.array([m.wheel_poses for m in ms]),
+            t=np.asarray(t, dtype=float),
+            signals={k: np.array(v, dtype=float) for k, v in sig.items()},
+            body_pose=np.concatenate([pos, c["orientation"]], axis=1),
+            wheel_poses=np.array(c["wheel_poses"], dtype=float),
         )
         self.blocks.append(block)
         if self.recorder is not None:

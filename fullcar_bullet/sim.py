@@ -122,6 +122,13 @@ RAY_MARGIN = 0.15
 # The flat slabs before and after a heightfield: length along x [m] and half width [m].
 SLAB_LENGTH = 2000.0
 SLAB_HALF_WIDTH = 60.0
+# Columns of the rows VanSim.record_samples writes (Samples.rows): the time [s]; the sprung CG's position
+# [m], quaternion (x, y, z, w), velocity [m/s] and angular velocity [rad/s] in the world frame; the
+# road-wheel angles FL, FR and the rear axle's steer angle [rad]; the drag force x, y [N] of the block; the
+# four wheels' link frames (x, y, z, qx, qy, qz, qw); the compiled step's outputs of the step before
+# (kernels.OUT_FZ .. OUT_SUM_FY: Fz, Fx, Fy, Mz, clearance, travel, the sums of the tyres' world Gx, Gy).
+S_T, S_POS, S_ORN, S_VEL, S_OMG, S_STEER, S_AERO, S_WHEELS, S_OUT = 0, 1, 4, 8, 11, 14, 17, 19, 47
+S_SIZE = S_OUT + OUT_SUM_FY + 1
 
 
 @dataclass(frozen=True)
@@ -167,6 +174,30 @@ class Measurement:
     clearance: tuple[float, ...]               # lowest tyre point above the road [m] (< 0: deflected)
     wheel_poses: tuple[tuple[float, ...], ...]  # 4 x (x, y, z, qx, qy, qz, qw)
     rear_steer: float = 0.0                    # rear axle yaw relative to the body (roll steer) [rad]
+
+
+class Samples:
+    """The van's state every ``every`` physics steps, written by :meth:`VanSim.advance` inside its step loop
+    from the states the loop queries anyway (:meth:`VanSim.record_samples`): one row of ``S_SIZE`` floats per
+    sample (columns ``S_*``), ``rows[:n]`` not yet taken (:meth:`VanSim.take_samples`). ``latest`` is (t [s],
+    CG position [m], quaternion (x, y, z, w), CG velocity [m/s]) of the newest sample taken at the end of a
+    block (or the start), what a driver reads before the next block.
+
+    ``every``: physics steps per sample; ``capacity``: rows allocated (doubled when full).
+    """
+
+    def __init__(self, every: int, capacity: int = 256):
+        self.every = int(every)
+        self.rows = np.empty((capacity, S_SIZE))
+        self.n = 0
+        self.latest = None
+
+    def row(self) -> np.ndarray:
+        """The next row to write (counted as written)."""
+        if self.n == self.rows.shape[0]:
+            self.rows = np.concatenate([self.rows, np.empty_like(self.rows)])
+        self.n += 1
+        return self.rows[self.n - 1]
 
 
 def front_strut_forces(leg: SuspensionLeg, bar: AntiRollBar, geo: FrontGeometry):
@@ -394,6 +425,7 @@ class VanSim:
         self._measured = None  # (steps, base position, base velocity, steering joint states) of measure()
         self._slip = np.zeros(8)  # carcass deflections ux (4), uy (4) [m] of the relaxation model
         self._out = np.zeros(OUT_SIZE)  # the outputs of the last step (fullcar_bullet.kernels.OUT_*)
+        self.samples: Samples | None = None  # record_samples
         # the energy budget of the plausibility guard (see _check_plausible): the start's kinetic energy
         self.start_z = z_cg
         self.start_energy = 0.5 * self.total_mass * (speed * speed) + 0.5 * v.mass.sprung_yaw_inertia * yaw_rate ** 2
@@ -410,6 +442,10 @@ class VanSim:
         self.last_travel = [s0f, s0f, s0r, s0r]
         self.last_clearance = [-fz / v.tyre.vertical_stiffness for fz in loads]
         self.last_force = (0.0, 0.0)
+        # before the first step the outputs are the start's (a sample at t = 0 reads them from _out)
+        out = self._out
+        out[OUT_FZ:OUT_FZ + 4], out[OUT_TRAVEL:OUT_TRAVEL + 4] = loads, self.last_travel
+        out[OUT_CLEAR:OUT_CLEAR + 4] = self.last_clearance
         self._prepare_rays()
         self._const = self._loop_constants()
 
@@ -542,9 +578,17 @@ class VanSim:
         slip, out = self._slip, self._out
         aero_f, aero_p = self.aero_force, self.aero_point
         ray_cast, gnd, grid, offsets, reference = c.ray_cast, c.ground, c.grid, c.ray_offsets, c.reference
-        for _ in range(n):
+        # record_samples: a sample is the state after a step, written at the top of the next one from its
+        # queries (the block's last one after the loop); due counts the steps into the block
+        s0, take = self.steps, self._sample
+        every = self.samples.every if self.samples is not None else 0
+        due = every - s0 % every if every else -1
+        for j in range(n):
             js = get_joints(body, state_j, physicsClientId=cid)
             ls = get_links(body, wheel_l, computeLinkVelocity=1, computeForwardKinematics=1, physicsClientId=cid)
+            if j == due:
+                take(s0 + j, js, ls)
+                due += every
             # every suspension and tyre force in one compiled call (fullcar_bullet.kernels.van_step_ground,
             # which also looks the road up under the wheels, or van_step on cast rays) on the states it
             # needs, unpacked here: handing numba the whole nested tuples cost more than the forces
@@ -590,6 +634,8 @@ class VanSim:
             self.last_travel = o[OUT_TRAVEL:OUT_TRAVEL + 4]
             self.last_clearance = o[OUT_CLEAR:OUT_CLEAR + 4]
             self.last_force = (o[OUT_SUM_FX] + aero_f[0], o[OUT_SUM_FY] + aero_f[1])
+            if every and self.steps % every == 0:
+                self._sample_now()
 
     def steering_torques(self) -> tuple[float, float]:
         """The actuator torques [N m] the steering applied to the front wheels FL, FR in the last step: the
@@ -625,16 +671,23 @@ class VanSim:
     MAX_RISE = 1.0  # m of body CG above its start
     MAX_PITCH = math.radians(45.0)  # rad
 
-    def _check_plausible(self, pos, vel, rates, pitch) -> None:
-        v = self.vehicle
-        m = self.total_mass
-        ms = v.mass
+    def _energy(self, vel, rates, z):
+        """The body's kinetic and potential energy [J] from the CG velocity ``vel`` (x, y, z) [m/s], the body
+        rates ``rates`` (roll, pitch about the body axes, yaw) [rad/s] and the CG height ``z`` [m] (floats or
+        arrays)."""
+        ms, m = self.vehicle.mass, self.total_mass
         kinetic = 0.5 * m * (vel[0] ** 2 + vel[1] ** 2 + vel[2] ** 2) + 0.5 * (
             ms.sprung_roll_inertia * rates[0] ** 2 + ms.sprung_pitch_inertia * rates[1] ** 2
             + ms.sprung_yaw_inertia * rates[2] ** 2)
-        energy = kinetic + m * GRAVITY * (pos[2] - self.start_z)
-        budget = (self.start_energy * (1.0 + self.ENERGY_MARGIN) + self.ENERGY_FLOOR
-                  + v.driveline.max_wheel_power * self.t)
+        return kinetic + m * GRAVITY * (z - self.start_z)
+
+    def _energy_budget(self, t):
+        """The energy [J] the body may have at time ``t`` [s] (float or array): see the guard above."""
+        return (self.start_energy * (1.0 + self.ENERGY_MARGIN) + self.ENERGY_FLOOR
+                + self.vehicle.driveline.max_wheel_power * t)
+
+    def _check_plausible(self, t, pos, vel, rates, pitch) -> None:
+        energy, budget = self._energy(vel, rates, pos[2]), self._energy_budget(t)
         why = None
         if energy > budget:
             why = (f"the body's energy {energy / 1e3:.1f} kJ exceeds the start's plus all the driveline could "
@@ -645,19 +698,26 @@ class VanSim:
         elif abs(pitch) > self.MAX_PITCH:
             why = f"the body pitched {math.degrees(pitch):.0f} deg"
         if why is not None:
-            raise SimulationError(f"the full car run is implausible at t = {self.t:.3f} s: {why}; check the "
+            raise SimulationError(f"the full car run is implausible at t = {t:.3f} s: {why}; check the "
                                   "suspension set's scale factors and the time step")
+
+    def _checked_state(self, t, pos, orn, vel, omg):
+        """(roll, pitch, yaw [rad], roll rate, pitch rate about the body axes [rad/s]) of the base state at
+        time ``t`` [s] (position ``pos`` [m], quaternion ``orn``, velocity ``vel`` [m/s], angular velocity
+        ``omg`` [rad/s]); SimulationError if it is not finite or not plausible (the guard above)."""
+        if not all(math.isfinite(c) for c in pos + orn + vel + omg):
+            raise SimulationError(f"the full car diverged at t = {t:.3f} s (non-finite body state)")
+        roll, pitch, yaw = euler_from_quaternion(orn)
+        p, q, _ = _rotate_inverse(orn, omg)
+        self._check_plausible(t, pos, vel, (p, q, omg[2]), pitch)
+        return roll, pitch, yaw, p, q
 
     def measure(self) -> Measurement:
         """The state after the last step (a few extra pybullet calls; call it at the sample rate)."""
         cid, body = self.cid, self.body
         pos, orn = pb.getBasePositionAndOrientation(body, physicsClientId=cid)
         vel, omg = pb.getBaseVelocity(body, physicsClientId=cid)
-        if not all(math.isfinite(c) for c in pos + orn + vel + omg):
-            raise SimulationError(f"the full car diverged at t = {self.t:.3f} s (non-finite body state)")
-        roll, pitch, yaw = euler_from_quaternion(orn)
-        p, q, _ = _rotate_inverse(orn, omg)
-        self._check_plausible(pos, vel, (p, q, omg[2]), pitch)
+        roll, pitch, yaw, p, q = self._checked_state(self.t, pos, orn, vel, omg)
         r = omg[2]  # yaw velocity about the vertical (ISO 8855 intermediate axes); p, q about the body axes
         steer_states = pb.getJointStates(body, self._const.steer_state_j, physicsClientId=cid)
         steer = (steer_states[0][0], steer_states[1][0])
@@ -678,3 +738,91 @@ class VanSim:
             travel=tuple(self.last_travel), wheel_lift=lift, clearance=tuple(self.last_clearance),
             wheel_poses=poses, rear_steer=rear_steer)
 
+    # ------------------------------------------------------------------------------------------------
+    # Samples inside the step loop (a ride records 500 per second): the same state as measure() at the same
+    # instants, from the joint and wheel link states the loop queries and the compiled step's outputs, plus
+    # the base state (two queries), written to a numpy row; the derived quantities are computed per block.
+    def record_samples(self, every: int) -> Samples:
+        """From now on sample the state every ``every`` physics steps inside :meth:`advance` (a block's
+        steps should be a multiple of it, so that each block ends with a sample); the present state is the
+        first sample. Each sample at a block's end (or the start) is checked by measure()'s guard at once,
+        every other one when taken (:meth:`take_samples`). Returns the :class:`Samples` buffer.
+
+        ``every``: physics steps per sample (>= 1).
+        """
+        if not (isinstance(every, int) and every >= 1):
+            raise ValueError(f"every must be a number of steps >= 1, got {every!r}")
+        self.samples = Samples(every)
+        self._sample_now()
+        return self.samples
+
+    def _sample(self, steps, js, ls):
+        """Write the sample of the state after step ``steps`` from the step loop's joint states ``js``
+        (``state_j``) and wheel link states ``ls``, the base state and the outputs of the step before; returns
+        the base position, quaternion, velocity and angular velocity."""
+        cid, body = self.cid, self.body
+        pos, orn = pb.getBasePositionAndOrientation(body, physicsClientId=cid)
+        vel, omg = pb.getBaseVelocity(body, physicsClientId=cid)
+        row = self.samples.row()
+        a = self.aero_force
+        (_, _, _, _, p0, o0, *_), (_, _, _, _, p1, o1, *_), (_, _, _, _, p2, o2, *_), (_, _, _, _, p3, o3, *_) = ls
+        # js[8], js[9], js[10]: the steering joints FL, FR and the rear axle's (state_j's order)
+        row[:S_OUT] = (steps * self.dt, *pos, *orn, *vel, *omg, js[8][0], js[9][0], js[10][0], a[0], a[1],
+                       *p0, *o0, *p1, *o1, *p2, *o2, *p3, *o3)
+        row[S_OUT:] = self._out[:S_SIZE - S_OUT]
+        return pos, orn, vel, omg
+
+    def _sample_now(self) -> None:
+        """Sample the present state (the start, or a block's end) and check it at once; keep what
+        set_controls and the next advance read of it (the steering states: js[8:11] and the rear axle's roll,
+        js[3])."""
+        cid, body = self.cid, self.body
+        js = pb.getJointStates(body, self._const.state_j, physicsClientId=cid)
+        ls = pb.getLinkStates(body, self.wheel_l, computeForwardKinematics=1, physicsClientId=cid)
+        pos, orn, vel, omg = self._sample(self.steps, js, ls)
+        self._checked_state(self.t, pos, orn, vel, omg)
+        self._measured = (self.steps, pos, vel, (js[8], js[9], js[10], js[3]))
+        self.samples.latest = (self.t, pos, orn, vel)
+
+    def take_samples(self) -> tuple[dict, SimulationError | None]:
+        """The samples written since the last call, as arrays, and the buffer emptied; every sample passes
+        measure()'s guard. Returns (columns, error): the columns are :class:`Measurement`'s fields, each an
+        array with one row per sample (t (n,), position (n, 3), ..., wheel_poses (n, 4, 7)), up to the first
+        sample that fails the guard; error is that failure's :class:`SimulationError`, else None."""
+        s = self.samples
+        r = s.rows[:s.n].copy()
+        s.n = 0
+        t, pos, vel, omg = r[:, S_T], r[:, S_POS:S_POS + 3], r[:, S_VEL:S_VEL + 3], r[:, S_OMG:S_OMG + 3]
+        x, y, z, w = r[:, S_ORN:S_ORN + 4].T
+        # euler_from_quaternion and _rotate_inverse on the arrays
+        roll = np.arctan2(2.0 * (w * x + y * z), 1.0 - 2.0 * (x * x + y * y))
+        pitch = np.arcsin(np.clip(2.0 * (w * y - z * x), -1.0, 1.0))
+        yaw = np.arctan2(2.0 * (w * z + x * y), 1.0 - 2.0 * (y * y + z * z))
+        wx, wy, wz = omg.T
+        p = (1 - 2 * (y * y + z * z)) * wx + 2 * (x * y + w * z) * wy + 2 * (x * z - w * y) * wz
+        q = 2 * (x * y - w * z) * wx + (1 - 2 * (x * x + z * z)) * wy + 2 * (y * z + w * x) * wz
+        v = vel.T
+        bad = ~np.isfinite(r[:, S_POS:S_STEER]).all(axis=1) | (pos[:, 2] - self.start_z > self.MAX_RISE)
+        bad |= (self._energy(v, (p, q, wz), pos[:, 2]) > self._energy_budget(t)) | (np.abs(pitch) > self.MAX_PITCH)
+        n, error = len(t), None
+        for i in np.flatnonzero(bad):  # the guard's own verdict and message on the first failing sample
+            try:
+                self._checked_state(float(t[i]), tuple(pos[i]), tuple(r[i, S_ORN:S_ORN + 4]), tuple(vel[i]),
+                                    tuple(omg[i]))
+            except SimulationError as e:
+                n, error = int(i), e
+                break
+        fx, fy = r[:, S_OUT + OUT_SUM_FX] + r[:, S_AERO], r[:, S_OUT + OUT_SUM_FY] + r[:, S_AERO + 1]
+        cy, sy, m = np.cos(yaw), np.sin(yaw), self.total_mass
+        o = S_OUT
+        fz = r[:, o + OUT_FZ:o + OUT_FZ + 4]
+        cols = dict(t=t, position=pos, orientation=r[:, S_ORN:S_ORN + 4], roll=roll, pitch=pitch, yaw=yaw,
+                    roll_rate=p, pitch_rate=q, yaw_rate=wz, velocity=vel, speed=np.hypot(v[0], v[1]),
+                    ax=(fx * cy + fy * sy) / m, ay=(-fx * sy + fy * cy) / m, steer=r[:, S_STEER:S_STEER + 2],
+                    Fz=fz, Fx=r[:, o + OUT_FX:o + OUT_FX + 4], Fy=r[:, o + OUT_FY:o + OUT_FY + 4],
+                    travel=r[:, o + OUT_TRAVEL:o + OUT_TRAVEL + 4], wheel_lift=np.where(fz > 0.0, 0.0, 1.0),
+                    clearance=r[:, o + OUT_CLEAR:o + OUT_CLEAR + 4],
+                    wheel_poses=r[:, S_WHEELS:S_OUT].reshape(-1, 4, 7), rear_steer=r[:, S_STEER + 2])
+        if n < len(t):
+            cols = {k: a[:n] for k, a in cols.items()}
+        return cols, error
