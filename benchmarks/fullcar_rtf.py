@@ -22,6 +22,10 @@ steering) the same way, which shows what the fast step buys in the same process.
 It then compares a 20 s ride run (``ride_iso8608``: 20 s of ISO 8608 road at 54 km/h on the heightfield,
 five rays per wheel, 500 Hz samples, plus its run-in) with a lane change lengthened to the same simulated
 time (``iso3888_1_dlc`` with a longer run-in) -- issue 18's target: the ride run takes no more wall time.
+The two alternate, and the ratios per simulated second (wall and CPU time) are medians over the pairs.
+Last, the step loop alone, block by block in turn on four vans: on the ride's heightfield with five points
+per wheel (the tyre enveloping) and with one, on the lane change's plane, and on the heightfield with the
+ride's 500 Hz samples taken inside the loop.
 
 Run:  python benchmarks/fullcar_rtf.py [--runs N] [--dt 0.001] [--ride-only] [--reference]
 """
@@ -93,36 +97,83 @@ def timed_run(vehicle, suspension, dt: float, bare: VanSim, reference: bool = Fa
 
 
 def ride_against_lane_change(vehicle, suspension, dt: float, runs: int) -> None:
-    """Print the wall time [s] of the 20 s ride run and of a lane change of the same simulated length
-    (medians of ``runs``), each with its simulated time and real-time factor."""
+    """Print the wall and CPU time of the 20 s ride run and of a lane change of the same simulated length,
+    each per simulated second, with their ratios. The two alternate (ride, lane change, ride, ...) so that a
+    change of the machine's load falls on both; the ratios are medians over the pairs. ``vehicle``: the
+    vehicle; ``suspension``: the set; ``dt``: physics step [s]; ``runs``: pairs of runs."""
     from fullcar_bullet import load_manoeuvre
 
     ride = load_manoeuvre("ride_iso8608")
     dlc = load_manoeuvre("iso3888_1_dlc").to_dict()
     speed = dlc["speed"]["entry_kmh"] / 3.6
-    simulated = None
-    results = {}
-    for label, m in (("ride", ride), ("lane change", dlc)):
-        walls, sims = [], []
-        run_manoeuvre(m, suspension, vehicle=vehicle, dt=dt, shorten=0.2)  # warm-up
-        for _ in range(runs):
-            t0 = time.perf_counter()
+    run_manoeuvre(ride, suspension, vehicle=vehicle, dt=dt, shorten=0.2)  # warm-up
+    simulated = float(run_manoeuvre(ride, suspension, vehicle=vehicle, dt=dt).t[-1])
+    # the lane change gets the run-in that makes it as long in simulated time as the ride
+    dlc["course"]["run_in_m"] = max(60.0, dlc["course"]["run_in_m"] + speed * (simulated - 10.2))
+    run_manoeuvre(dlc, suspension, vehicle=vehicle, dt=dt, shorten=0.2)
+    per = {"ride": [], "lane change": []}  # (simulated [s], wall [s], CPU [s]) per run
+    for _ in range(runs):
+        for label, m in (("ride", ride), ("lane change", dlc)):
+            w0, c0 = time.perf_counter(), time.process_time()
             rec = run_manoeuvre(m, suspension, vehicle=vehicle, dt=dt)
-            walls.append(time.perf_counter() - t0)
-            sims.append(float(rec.t[-1] - rec.t[0]))
-        results[label] = (statistics.median(walls), statistics.median(sims))
-        if label == "ride":
-            simulated = results[label][1]
-            # the lane change gets the run-in that makes it as long in simulated time as the ride
-            dlc["course"]["run_in_m"] = max(60.0, dlc["course"]["run_in_m"] + speed * (simulated - 10.2))
-    print(f"ride (ride_iso8608) against the lane change, same simulated time, dt = {dt * 1e3:g} ms, median of {runs}")
-    for label, (wall, sim) in results.items():
-        print(f"  {label:12s} {sim:6.2f} s simulated in {wall:6.2f} s wall (RTF {sim / wall:5.1f})")
-    ride_wall = results["ride"][0] / results["ride"][1]
-    dlc_wall = results["lane change"][0] / results["lane change"][1]
-    print(f"  wall time per simulated second: ride {ride_wall * 1e3:.1f} ms, lane change {dlc_wall * 1e3:.1f} ms "
-          f"(ratio {ride_wall / dlc_wall:.2f}); target ride <= lane change: "
-          f"{'met' if ride_wall <= dlc_wall else 'NOT met'}")
+            per[label].append((float(rec.t[-1] - rec.t[0]), time.perf_counter() - w0, time.process_time() - c0))
+    print(f"ride (ride_iso8608) against the lane change, same simulated time, dt = {dt * 1e3:g} ms, {runs} pairs "
+          f"(load average {' '.join(f'{x:.1f}' for x in os.getloadavg())})")
+    for label, rs in per.items():
+        sim, wall, cpu = (statistics.median(r[i] for r in rs) for i in range(3))
+        print(f"  {label:12s} {sim:6.2f} s simulated in {wall:6.2f} s wall (RTF {sim / wall:5.1f}), "
+              f"{cpu:6.2f} s CPU; per simulated second {wall / sim * 1e3:6.1f} ms wall, {cpu / sim * 1e3:6.1f} ms CPU")
+    for i, what in ((1, "wall"), (2, "CPU")):
+        ratio = statistics.median((a[i] / a[0]) / (b[i] / b[0]) for a, b in zip(per["ride"], per["lane change"]))
+        print(f"  ride / lane change per simulated second, {what:4s} time: {ratio:.2f} (median of the pairs); "
+              f"target <= 1: {'met' if ratio <= 1.0 else 'NOT met'}")
+
+
+def ride_step_costs(vehicle, suspension, dt: float, blocks: int = 1500) -> None:
+    """Print the CPU time of the step loop (``VanSim.advance`` of 10 steps at 15 m/s, straight on) on the ride's
+    heightfield with five points per wheel (the ride's tyre enveloping) and with one, against the plane of
+    the lane change, and on the heightfield with the ride's 500 Hz samples: the vans advance in turn, block
+    by block, in one process. ``vehicle``: the vehicle; ``suspension``: the set; ``dt``: physics step [s];
+    ``blocks``: blocks per van."""
+    from fullcar_bullet import load_manoeuvre
+    from fullcar_bullet.runner import ride_road, ride_stretch
+    from fullcar_bullet.sim import Ground
+    from fullcar_bullet.world import road_heightfield
+
+    m = load_manoeuvre("ride_iso8608")
+    road, stretch = ride_road(m, vehicle), ride_stretch(m)
+    half = 0.5 * vehicle.geometry.track_rear + 1.0
+    hf = road_heightfield(road, stretch.x_road - 4.0, stretch.x_road + road.length, -half, half,
+                          vehicle.geometry.track_rear, dx=m["simulation"]["road_dx_m"],
+                          dy=m["simulation"]["road_dy_m"], s0=stretch.x_road)
+    cases = {"plane, 1 point per wheel (lane change)": (Ground(), 1, False),
+             "heightfield, 5 points per wheel": (Ground(hf), 5, False),
+             "heightfield, 1 point per wheel": (Ground(hf), 1, False),
+             "heightfield, 5 points, 500 Hz samples (ride)": (Ground(hf), 5, True)}
+    sims = {}
+    try:
+        for label, (ground, rays, sampled) in cases.items():
+            sims[label] = VanSim(vehicle, suspension, dt, ground=ground, rays_per_wheel=rays,
+                                 start=(stretch.x_road - 2.0, 0.0, 0.0), speed=15.0)
+            if sampled:
+                sims[label].record_samples(int(round(m["simulation"]["sample_dt_s"] / dt)))
+        cpu = {label: [] for label in sims}
+        for _ in range(blocks):
+            for label, sim in sims.items():
+                c0 = time.process_time()
+                sim.set_controls(0.0, 0.0, 400.0, 0.0)
+                sim.advance(10)
+                if sim.samples is not None and sim.samples.n >= 125:
+                    sim.take_samples()
+                cpu[label].append(time.process_time() - c0)
+    finally:
+        for sim in sims.values():
+            sim.close()
+    plane = statistics.mean(next(iter(cpu.values())))
+    print(f"step loop per 10-step block, CPU time, mean of {blocks} blocks each "
+          f"(load average {' '.join(f'{x:.1f}' for x in os.getloadavg())})")
+    for label, c in cpu.items():
+        print(f"  {label:46s} {statistics.mean(c) * 1e3:6.3f} ms  ({statistics.mean(c) / plane:5.3f} x the plane)")
 
 
 def main(argv=None) -> None:
@@ -138,6 +189,7 @@ def main(argv=None) -> None:
     suspension = SuspensionSet()
     if args.ride_only:
         ride_against_lane_change(vehicle, suspension, args.dt, args.runs)
+        ride_step_costs(vehicle, suspension, args.dt)
         return
     bare = VanSim(vehicle, suspension, args.dt, speed=22.2)
     try:
@@ -169,6 +221,7 @@ def main(argv=None) -> None:
         print(f"  reference step: step loop / bare {r_loop:5.2f} (Bullet's step {r_inner:5.2f}, the rest "
               f"{r_loop - r_inner:5.2f}), whole run / bare {r_whole:5.2f}")
     ride_against_lane_change(vehicle, suspension, args.dt, args.runs)
+    ride_step_costs(vehicle, suspension, args.dt)
     print(f"load average after: {' '.join(f'{x:.1f}' for x in os.getloadavg())}")
 
 
