@@ -192,12 +192,9 @@ class Samples:
         self.n = 0
         self.latest = None
 
-    def row(self) -> np.ndarray:
-        """The next row to write (counted as written)."""
-        if self.n == self.rows.shape[0]:
-            self.rows = np.concatenate([self.rows, np.empty_like(self.rows)])
-        self.n += 1
-        return self.rows[self.n - 1]
+    def grow(self) -> None:
+        """Double the rows allocated (the rows written are kept)."""
+        self.rows = np.concatenate([self.rows, np.empty_like(self.rows)])
 
 
 def front_strut_forces(leg: SuspensionLeg, bar: AntiRollBar, geo: FrontGeometry):
@@ -705,7 +702,9 @@ class VanSim:
         """(roll, pitch, yaw [rad], roll rate, pitch rate about the body axes [rad/s]) of the base state at
         time ``t`` [s] (position ``pos`` [m], quaternion ``orn``, velocity ``vel`` [m/s], angular velocity
         ``omg`` [rad/s]); SimulationError if it is not finite or not plausible (the guard above)."""
-        if not all(math.isfinite(c) for c in pos + orn + vel + omg):
+        # one sum: NaN and infinity carry through it (finite values large enough to overflow it would be
+        # far beyond the guard's energy budget anyway)
+        if not math.isfinite(sum(pos) + sum(orn) + sum(vel) + sum(omg)):
             raise SimulationError(f"the full car diverged at t = {t:.3f} s (non-finite body state)")
         roll, pitch, yaw = euler_from_quaternion(orn)
         p, q, _ = _rotate_inverse(orn, omg)
@@ -763,8 +762,11 @@ class VanSim:
         cid, body = self.cid, self.body
         pos, orn = pb.getBasePositionAndOrientation(body, physicsClientId=cid)
         vel, omg = pb.getBaseVelocity(body, physicsClientId=cid)
-        row = self.samples.row()
-        a = self.aero_force
+        a, s = self.aero_force, self.samples
+        if s.n == s.rows.shape[0]:
+            s.grow()
+        row = s.rows[s.n]
+        s.n += 1
         (_, _, _, _, p0, o0, *_), (_, _, _, _, p1, o1, *_), (_, _, _, _, p2, o2, *_), (_, _, _, _, p3, o3, *_) = ls
         # js[8], js[9], js[10]: the steering joints FL, FR and the rear axle's (state_j's order)
         row[:S_OUT] = (steps * self.dt, *pos, *orn, *vel, *omg, js[8][0], js[9][0], js[10][0], a[0], a[1],

@@ -186,3 +186,16 @@ def test_every_sample_passes_the_plausibility_guard(vehicle):
         samples.rows[1, S_VEL + 1] = float("nan")
         cols, error = sim.take_samples()
         assert cols["t"].size == 1 and "diverged at t = 0.054 s" in str(error)
+
+
+def test_the_samples_keep_every_row_when_their_block_grows(vehicle):
+    with VanSim(vehicle, SuspensionSet(), 1e-3, speed=15.0) as sim:
+        samples = sim.record_samples(2)
+        capacity = samples.rows.shape[0]
+        while samples.n <= capacity:
+            sim.set_controls(0.0, 0.0, 300.0, 0.0)
+            sim.advance(10)
+        cols, error = sim.take_samples()
+        assert error is None and samples.n == 0 and samples.rows.shape[0] == 2 * capacity
+        np.testing.assert_allclose(cols["t"], 0.002 * np.arange(cols["t"].size), rtol=0, atol=1e-12)
+        assert np.all(np.diff(cols["position"][:, 0]) > 0.0)  # rolling forward, no row lost or repeated
