@@ -454,14 +454,16 @@ def _run_ride(ctx: _Context) -> RunRecord:
             delta = driver.steer(pos[0], pos[1], _course_of(vel, orn), speed_now)
             drive, brake = speed_ctl(speed, speed_now, every * ctx.sample_dt)
             session.control(t, delta * ratio, speed, driver.lateral_error)
-            # the run ends at the first sample past the road's end (or the time limit)
-            rows = samples.rows[checked:samples.n]
-            end = (rows[:, S_POS] >= x_end) | (rows[:, S_T] > t_max)
-            if end.any():
-                i = int(end.argmax())
-                reason = "road completed" if rows[i, S_POS] >= x_end else "time limit"
-                samples.n = checked + i + 1
-                break
+            # the run ends at the first sample past the road's end (or the time limit); one of the block's
+            # samples can be past it only if the newest is within a block's travel (1 m: 100 m/s)
+            if pos[0] >= x_end - 1.0 or t > t_max:
+                rows = samples.rows[checked:samples.n]
+                end = (rows[:, S_POS] >= x_end) | (rows[:, S_T] > t_max)
+                if end.any():
+                    i = int(end.argmax())
+                    reason = "road completed" if rows[i, S_POS] >= x_end else "time limit"
+                    samples.n = checked + i + 1
+                    break
             checked = samples.n
             if checked >= session.block_samples:
                 _take_samples(sim, session)
