@@ -171,9 +171,9 @@ class Session:
         }
         block = RecordBlock(
             t=np.asarray(t, dtype=float),
-            signals={k: np.array(v, dtype=float) for k, v in sig.items()},
+            signals={k: np.asarray(v, dtype=float) for k, v in sig.items()},  # the columns are this block's own
             body_pose=np.concatenate([pos, c["orientation"]], axis=1),
-            wheel_poses=np.array(c["wheel_poses"], dtype=float),
+            wheel_poses=np.asarray(c["wheel_poses"], dtype=float),
         )
         self.blocks.append(block)
         if self.recorder is not None:
