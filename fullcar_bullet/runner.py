@@ -1,9 +1,10 @@
 """Running a manoeuvre on the full car: :func:`run_manoeuvre` and one runner per manoeuvre type.
 
 Every run samples the van every ``sample_dt`` (100 Hz by default, a multiple of the physics step) and
-updates the driver, the speed controller and the steering targets at the same instants; between samples
-the physics runs at ``dt`` (1 kHz by default) with the steering targets interpolated linearly (one control
-period of actuator delay). Runs are deterministic: no wall clock, no unseeded random numbers, a fresh
+updates the driver, the speed controller and the steering targets at the same instants; between them the
+physics runs at ``dt`` (1 kHz by default) with the steering targets interpolated linearly (one control
+period of actuator delay). The ride samples at 500 Hz and updates at 100 Hz (``CONTROL_DT``): its samples
+are taken inside each 10 ms block's step loop (:meth:`fullcar_bullet.sim.VanSim.record_samples`). Runs are deterministic: no wall clock, no unseeded random numbers, a fresh
 pybullet world per simulation segment.
 
 ``shorten`` (0 < shorten <= 1, None = the full manoeuvre) shortens what does not change the nature of a
