@@ -4,8 +4,8 @@ Every run samples the van every ``sample_dt`` (100 Hz by default, a multiple of 
 updates the driver, the speed controller and the steering targets at the same instants; between them the
 physics runs at ``dt`` (1 kHz by default) with the steering targets interpolated linearly (one control
 period of actuator delay). The ride samples at 500 Hz and updates at 100 Hz (``CONTROL_DT``): its samples
-are taken inside each 10 ms block's step loop (:meth:`fullcar_bullet.sim.VanSim.record_samples`). Runs are deterministic: no wall clock, no unseeded random numbers, a fresh
-pybullet world per simulation segment.
+are taken inside each 10 ms block's step loop (:meth:`fullcar_bullet.sim.VanSim.record_samples`). Runs are
+deterministic: no wall clock, no unseeded random numbers, a fresh pybullet world per simulation segment.
 
 ``shorten`` (0 < shorten <= 1, None = the full manoeuvre) shortens what does not change the nature of a
 manoeuvre -- run-in and run-out distances, holding times, the number of speed steps -- never the course,
