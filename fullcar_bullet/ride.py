@@ -171,17 +171,17 @@ def point_positions(body_pose, point, rotations=None) -> np.ndarray:
     return pose[:, :3] + rot @ np.asarray(point, float)
 
 
-def point_accelerations(t, body_pose, point) -> np.ndarray:
+def point_accelerations(t, body_pose, point, rotations=None) -> np.ndarray:
     """Acceleration (n, 3) [m/s^2] in the body axes of the body point ``point`` (body axes about the
     sprung CG [m]) from sample times ``t`` [s] (uniform) and the body poses ``body_pose`` (n, 7) (CG
     position [m] and quaternion x, y, z, w); see the module docstring. The first and last samples repeat
-    their neighbours."""
+    their neighbours. ``rotations`` are the poses' rotation matrices if already at hand."""
     t = np.asarray(t, float)
     pose = np.asarray(body_pose, float)
     if t.size < 3:
         raise ValueError("need at least 3 samples to differentiate twice")
     h = float(np.mean(np.diff(t)))
-    rot = _rotations(pose[:, 3:])
+    rot = _rotations(pose[:, 3:]) if rotations is None else rotations
     p = point_positions(pose, point, rot)
     a = np.empty_like(p)
     a[1:-1] = (p[2:] - 2.0 * p[1:-1] + p[:-2]) / (h * h)
@@ -241,7 +241,9 @@ def evaluate_ride(record, vehicle: Vehicle, stretch: RideStretch, seat: Seat | N
     fs = 1.0 / float(np.mean(np.diff(t)))
     x = record["x"]
     out: dict = {}
-    acc = {name: point_accelerations(t, record.body_pose, p) for name, p in pts.items()}
+    pose = np.asarray(record.body_pose, float)
+    rot = _rotations(pose[:, 3:])  # once for the four points
+    acc = {name: point_accelerations(t, pose, p, rot) for name, p in pts.items()}
     w_seat = stretch.window(x, pts.seat[0])
     ch = {axis: _channel(acc["seat"][:, i], fs, w_seat, kind)
           for i, (axis, kind) in enumerate((("x", "Wd"), ("y", "Wd"), ("z", "Wk")))}

@@ -477,15 +477,14 @@ def _run_ride(ctx: _Context) -> RunRecord:
         sim.close()
     _take_samples(sim, session)
     session.flush()
-    t, sig = ctx.collected("roll", "roll_rate", "ay", "Fz")
+    t, sig = ctx.collected("roll", "roll_rate", "ay", "Fz", "x", "pitch")
     summary = basic_metrics(t, sig)
     summary.update(termination=reason, entry_speed=speed, road_length=float(road.length), cones_hit=0,
                    ride_stretch_start=stretch.s0, ride_stretch_end=stretch.s1)
     if reason == "road completed":
-        from fullcar_bullet.run_record import RunRecord as _Record
-
-        partial = _Record.concatenate(session.header, session.blocks, {}, [])
-        summary.update(evaluate_ride(partial, v, stretch))
+        # what evaluate_ride reads (the times, x, pitch, roll, Fz and the body pose), not the whole record
+        pose = np.concatenate([b.body_pose for b in session.blocks])
+        summary.update(evaluate_ride(RunRecord(session.header, t, sig, pose, np.zeros((0, 4, 7)), {}), v, stretch))
     summary["passed"] = reason == "road completed"
     return _finish(ctx, summary)
 

@@ -744,8 +744,8 @@ class VanSim:
     def record_samples(self, every: int) -> Samples:
         """From now on sample the state every ``every`` physics steps inside :meth:`advance` (a block's
         steps should be a multiple of it, so that each block ends with a sample); the present state is the
-        first sample. Each sample at a block's end (or the start) is checked by measure()'s guard at once,
-        every other one when taken (:meth:`take_samples`). Returns the :class:`Samples` buffer.
+        first sample. Every sample passes measure()'s guard when taken (:meth:`take_samples`); one at a
+        block's end (what a driver reads) must be finite at once. Returns the :class:`Samples` buffer.
 
         ``every``: physics steps per sample (>= 1).
         """
@@ -775,14 +775,16 @@ class VanSim:
         return pos, orn, vel, omg
 
     def _sample_now(self) -> None:
-        """Sample the present state (the start, or a block's end) and check it at once; keep what
+        """Sample the present state (the start, or a block's end) and check that it is finite; keep what
         set_controls and the next advance read of it (the steering states: js[8:11] and the rear axle's roll,
         js[3])."""
         cid, body = self.cid, self.body
         js = pb.getJointStates(body, self._const.state_j, physicsClientId=cid)
         ls = pb.getLinkStates(body, self.wheel_l, computeForwardKinematics=1, physicsClientId=cid)
         pos, orn, vel, omg = self._sample(self.steps, js, ls)
-        self._checked_state(self.t, pos, orn, vel, omg)
+        # what the driver reads is finite; the guard itself runs on every sample when they are taken
+        if not math.isfinite(sum(pos) + sum(orn) + sum(vel) + sum(omg)):
+            raise SimulationError(f"the full car diverged at t = {self.t:.3f} s (non-finite body state)")
         self._measured = (self.steps, pos, vel, (js[8], js[9], js[10], js[3]))
         self.samples.latest = (self.t, pos, orn, vel)
 
