@@ -21,6 +21,7 @@ from __future__ import annotations
 import dataclasses
 import math
 from dataclasses import dataclass
+from functools import lru_cache
 
 import numpy as np
 
@@ -68,14 +69,26 @@ def heightfield_load_error(road, speed: float, dx: float, vehicle: Vehicle, s0: 
     """
     if not (math.isfinite(speed) and speed > 0.0):
         raise ValueError(f"speed must be a positive number of m/s, got {speed!r}")
+    kt = vehicle.tyre.vertical_stiffness
+    mu = vehicle.mass.unsprung_front_corner
+    ks = getattr(vehicle.front_leg("linear").spring, "coefficient", 0.0)  # the linear variant's wheel rate
+    args = (road, float(speed), float(dx), float(kt), float(mu), float(ks), float(s0), float(s1),
+            float(envelope_length))
+    try:  # the same road, speed, grid and wheel give the same error: computed once per process
+        return _load_error(*args)
+    except TypeError:  # a road that cannot be a dictionary key
+        return _load_error.__wrapped__(*args)
+
+
+@lru_cache(maxsize=4)
+def _load_error(road, speed, dx, kt, mu, ks, s0, s1, envelope_length):
+    """:func:`heightfield_load_error` [N] with the wheel as the tyre rate ``kt`` [N/m], the unsprung mass ``mu``
+    [kg] and the wheel rate ``ks`` [N/m]; the other arguments as there."""
     fine = dx / 8.0
     s = np.arange(s0, s1, fine)
     if s.size < 64:
         raise ValueError(f"the stretch {s0:g}-{s1:g} m is too short to check the heightfield")
     grid = s0 + dx * np.arange(int(math.ceil((s1 - s0) / dx)) + 2)
-    kt = vehicle.tyre.vertical_stiffness
-    mu = vehicle.mass.unsprung_front_corner
-    ks = getattr(vehicle.front_leg("linear").spring, "coefficient", 0.0)  # the linear variant's wheel rate
     w_hop = math.sqrt((kt + ks) / mu)
     zeta = 0.3  # the damper's share at the wheel hop, typical of passive suspensions (bounds the peak only)
     worst = 0.0
