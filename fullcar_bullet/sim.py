@@ -59,6 +59,7 @@ point).
 from __future__ import annotations
 
 import math
+import struct
 import tempfile
 from dataclasses import dataclass
 from pathlib import Path
@@ -129,6 +130,7 @@ SLAB_HALF_WIDTH = 60.0
 # (kernels.OUT_FZ .. OUT_SUM_FY: Fz, Fx, Fy, Mz, clearance, travel, the sums of the tyres' world Gx, Gy).
 S_T, S_POS, S_ORN, S_VEL, S_OMG, S_STEER, S_AERO, S_WHEELS, S_OUT = 0, 1, 4, 8, 11, 14, 17, 19, 47
 S_SIZE = S_OUT + OUT_SUM_FY + 1
+ROW_BYTES, OUT_AT = 8 * S_SIZE, 8 * S_OUT  # a row's bytes, and where the outputs start
 
 
 @dataclass(frozen=True)
@@ -186,15 +188,23 @@ class Samples:
     ``every``: physics steps per sample; ``capacity``: rows allocated (doubled when full).
     """
 
+    # a row's first S_OUT values are packed from a tuple (numpy's assignment of a tuple cost 2 us a row), the
+    # step's outputs copied as bytes
+    _pack = struct.Struct(f"@{S_OUT}d").pack_into
+
     def __init__(self, every: int, capacity: int = 256):
         self.every = int(every)
-        self.rows = np.empty((capacity, S_SIZE))
         self.n = 0
         self.latest = None
+        self._alloc(np.empty((capacity, S_SIZE)))
+
+    def _alloc(self, rows: np.ndarray) -> None:
+        self.rows, self.capacity = rows, rows.shape[0]
+        self.bytes = memoryview(rows).cast("B")
 
     def grow(self) -> None:
         """Double the rows allocated (the rows written are kept)."""
-        self.rows = np.concatenate([self.rows, np.empty_like(self.rows)])
+        self._alloc(np.concatenate([self.rows, np.empty_like(self.rows)]))
 
 
 def front_strut_forces(leg: SuspensionLeg, bar: AntiRollBar, geo: FrontGeometry):
@@ -752,6 +762,7 @@ class VanSim:
         if not (isinstance(every, int) and every >= 1):
             raise ValueError(f"every must be a number of steps >= 1, got {every!r}")
         self.samples = Samples(every)
+        self._out_bytes = memoryview(self._out[:S_SIZE - S_OUT]).cast("B")  # what a row copies of the outputs
         self._sample_now()
         return self.samples
 
@@ -763,15 +774,16 @@ class VanSim:
         pos, orn = pb.getBasePositionAndOrientation(body, physicsClientId=cid)
         vel, omg = pb.getBaseVelocity(body, physicsClientId=cid)
         a, s = self.aero_force, self.samples
-        if s.n == s.rows.shape[0]:
+        n = s.n
+        if n == s.capacity:
             s.grow()
-        row = s.rows[s.n]
-        s.n += 1
         (_, _, _, _, p0, o0, *_), (_, _, _, _, p1, o1, *_), (_, _, _, _, p2, o2, *_), (_, _, _, _, p3, o3, *_) = ls
         # js[8], js[9], js[10]: the steering joints FL, FR and the rear axle's (state_j's order)
-        row[:S_OUT] = (steps * self.dt, *pos, *orn, *vel, *omg, js[8][0], js[9][0], js[10][0], a[0], a[1],
-                       *p0, *o0, *p1, *o1, *p2, *o2, *p3, *o3)
-        row[S_OUT:] = self._out[:S_SIZE - S_OUT]
+        at = n * ROW_BYTES
+        s._pack(s.bytes, at, steps * self.dt, *pos, *orn, *vel, *omg, js[8][0], js[9][0], js[10][0], a[0], a[1],
+                *p0, *o0, *p1, *o1, *p2, *o2, *p3, *o3)
+        s.bytes[at + OUT_AT:at + ROW_BYTES] = self._out_bytes
+        s.n = n + 1
         return pos, orn, vel, omg
 
     def _sample_now(self) -> None:
