@@ -199,3 +199,21 @@ def test_the_samples_keep_every_row_when_their_block_grows(vehicle):
         assert error is None and samples.n == 0 and samples.rows.shape[0] == 2 * capacity
         np.testing.assert_allclose(cols["t"], 0.002 * np.arange(cols["t"].size), rtol=0, atol=1e-12)
         assert np.all(np.diff(cols["position"][:, 0]) > 0.0)  # rolling forward, no row lost or repeated
+
+
+def test_the_heightfield_check_is_computed_once_for_the_same_road_speed_and_grid(vehicle):
+    from fullcar_bullet.ride import _load_error, heightfield_load_error
+    from lumped.excitation import ISO8608Road
+
+    def road():
+        return ISO8608Road("C", 120.0, 7, track_width=vehicle.geometry.track_rear)
+
+    _load_error.cache_clear()
+    first = heightfield_load_error(road(), 15.0, 0.05, vehicle, 10.0, 100.0, 0.2)
+    assert heightfield_load_error(road(), 15.0, 0.05, vehicle, 10.0, 100.0, 0.2) == first  # an equal road
+    assert _load_error.cache_info().hits == 1
+    faster = heightfield_load_error(road(), 30.0, 0.05, vehicle, 10.0, 100.0, 0.2)
+    assert faster != first and _load_error.cache_info().misses == 2
+    assert _load_error.__wrapped__(road(), 15.0, 0.05, vehicle.tyre.vertical_stiffness,
+                                   vehicle.mass.unsprung_front_corner,
+                                   vehicle.front_leg("linear").spring.coefficient, 10.0, 100.0, 0.2) == first
