@@ -34,7 +34,7 @@ from fullcar_bullet.manoeuvres import (
 from fullcar_bullet.model import VanGeometry, check_dt
 from fullcar_bullet.run_record import RunHeader, RunRecord
 from fullcar_bullet.sampling import UNITS, Session, basic_metrics
-from fullcar_bullet.sim import S_POS, S_T, Ground, VanSim, euler_from_quaternion
+from fullcar_bullet.sim import ROW_POS, ROW_T, Ground, VanSim, euler_from_quaternion
 from fullcar_bullet.tyre import MagicFormulaTyre
 from fullcar_bullet.urdf import urdf_text
 from fullcar_bullet.world import road_heightfield
@@ -459,10 +459,10 @@ def _run_ride(ctx: _Context) -> RunRecord:
             # samples can be past it only if the newest is within a block's travel (1 m: 100 m/s)
             if pos[0] >= x_end - 1.0 or t > t_max:
                 rows = samples.rows[checked:samples.n]
-                end = (rows[:, S_POS] >= x_end) | (rows[:, S_T] > t_max)
+                end = (rows[:, ROW_POS] >= x_end) | (rows[:, ROW_T] > t_max)
                 if end.any():
                     i = int(end.argmax())
-                    reason = "road completed" if rows[i, S_POS] >= x_end else "time limit"
+                    reason = "road completed" if rows[i, ROW_POS] >= x_end else "time limit"
                     samples.n = checked + i + 1
                     break
             checked = samples.n

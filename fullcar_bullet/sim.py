@@ -1,20 +1,22 @@
 """The full-vehicle simulation: the van's multibody model in pybullet with suspension and tyre forces
 computed every step in one compiled call.
 
-One step (``VanSim.advance``) makes four pybullet calls besides ``stepSimulation``, because pybullet's cost
+One step (``VanSim.advance``) makes five pybullet calls besides ``stepSimulation``, because pybullet's cost
 is per call (each query copies the whole body state, and each joint named costs its joint record):
 
-1. ``getJointStates`` of the suspension, spin and steering joints and ``getLinkStates`` of the wheels (with
-   ``computeForwardKinematics=1``: without it the states are one step stale, pitfall 2 of the engine notes);
-2. one compiled call, :func:`fullcar_bullet.kernels.van_step_ground`, on the states unpacked from those
-   queries. It looks the road up under each wheel where a ray straight down would find it (the plane z =
-   0, or the heightfield as Bullet triangulates it, with its flat slabs; several points per wheel on a
-   heightfield), and computes every force: the struts, the rear axle and the anti-roll bars from the *same*
-   characteristic objects the lumped models use (the ``SuspensionLeg`` of the suspension set in the packed
-   form of the lumped kernels, the vehicle's ``AntiRollBar`` rates), the four tyres
-   (:mod:`fullcar_bullet.tyre`), and the steering servos. The plain implementation it must match,
-   :func:`front_strut_forces`, :func:`rear_axle_forces` and the interpreted tyre, stays here (the rigs use
-   it), and the road look-up is checked against pybullet's own ray test;
+1. ``getJointStates`` of the suspension, spin and steering joints, and the base's position, orientation and
+   velocities (``getBasePositionAndOrientation``, ``getBaseVelocity``; together cheaper than the wheels'
+   ``getLinkStates``, whose forward kinematics the step does itself, exactly: every frame of the van is
+   parallel to the chassis at zero joint angles);
+2. one compiled call, :func:`fullcar_bullet.kernels.van_step_base`, on the states unpacked from those
+   queries. It finds the wheels from the base and the joints, looks the road up under each wheel where a ray
+   straight down would find it (the plane z = 0, or the heightfield as Bullet triangulates it, with its flat
+   slabs; several points per wheel on a heightfield), and computes every force: the struts, the rear axle
+   and the anti-roll bars from the *same* characteristic objects the lumped models use (the
+   ``SuspensionLeg`` of the suspension set in the packed form of the lumped kernels, the vehicle's
+   ``AntiRollBar`` rates), the four tyres (:mod:`fullcar_bullet.tyre`), and the steering servos. The plain
+   implementation it must match, :func:`front_strut_forces`, :func:`rear_axle_forces` and the interpreted
+   tyre, stays here (the rigs use it), and the road look-up is checked against pybullet's own ray test;
 3. the tyre loads as generalised forces (:func:`fullcar_bullet.kernels.joint_loads`): a force at a wheel's
    contact point acts on the multibody as J^T F, a force or torque on each joint of the wheel's chain plus
    a wrench on the base. So all eleven joint forces (struts, heave, roll, spins with the drive and
@@ -28,7 +30,11 @@ is per call (each query copies the whole body state, and each joint named costs 
    about the steering axis taken off, so the steering follows its ramp as a velocity motor would and the
    tyre moments reach the body through it. An active Bullet motor puts a constraint into Bullet's solver,
    which cost 0.3-0.5x a bare step; the brakes remain friction motors (velocity motors at zero speed with
-   the brake torque as their limit, set once per control block), active only while braking.
+   the brake torque as their limit, sent when a control block changes them), active only while braking.
+
+:meth:`VanSim.measure` reads the joints and the base at the sample rate, and the next block's first step
+uses what it read. With the road looked up, nothing in Bullet touches the ground, so no ground body is
+built; ``docs/performance.md`` has the measured costs of each call.
 
 ``reference_step=True`` runs the straightforward step the fast one is checked against: each tyre's force
 applied at its contact point and its aligning torque on the wheel, the steering by Bullet's velocity
@@ -71,24 +77,38 @@ from fullcar_bullet import world
 from fullcar_bullet._bullet import pb
 from fullcar_bullet.kernels import (
     C_K,
-    C_RATE,
     C_REF,
+    C_SIZE,
     OUT_CLEAR,
     OUT_FX,
     OUT_FY,
     OUT_FZ,
+    OUT_G,
     OUT_MZ,
+    OUT_MZV,
+    OUT_POINT,
     OUT_SERVO,
     OUT_SIZE,
     OUT_SUM_FX,
     OUT_SUM_FY,
     OUT_TRAVEL,
+    W_AERO_F,
+    W_AERO_P,
+    W_CTL,
+    W_DRIVE,
+    W_GV,
+    W_OUT,
+    W_SIZE,
+    W_SLIP,
     pack_ground,
+    pack_kinematics,
     pack_steer,
+    pack_step,
     pack_tyre,
     pack_van,
+    van_step_base_entry,
     van_step_entry,
-    van_step_ground_entry,
+    wheel_frames,
 )
 from fullcar_bullet.model import (
     REAR_STEER_JOINT,
@@ -124,13 +144,13 @@ RAY_MARGIN = 0.15
 SLAB_LENGTH = 2000.0
 SLAB_HALF_WIDTH = 60.0
 # Columns of the rows VanSim.record_samples writes (Samples.rows): the time [s]; the sprung CG's position
-# [m], quaternion (x, y, z, w), velocity [m/s] and angular velocity [rad/s] in the world frame; the
-# road-wheel angles FL, FR and the rear axle's steer angle [rad]; the drag force x, y [N] of the block; the
-# four wheels' link frames (x, y, z, qx, qy, qz, qw); the compiled step's outputs of the step before
+# [m], quaternion (x, y, z, w), velocity [m/s] and angular velocity [rad/s] in the world frame; the joint
+# positions in state_j's order (struts and rear heave [m], rear axle roll, spins, steering FL, FR and rear
+# [rad]); the drag force x, y [N] of the block; the compiled step's outputs of the step before
 # (kernels.OUT_FZ .. OUT_SUM_FY: Fz, Fx, Fy, Mz, clearance, travel, the sums of the tyres' world Gx, Gy).
-S_T, S_POS, S_ORN, S_VEL, S_OMG, S_STEER, S_AERO, S_WHEELS, S_OUT = 0, 1, 4, 8, 11, 14, 17, 19, 47
-S_SIZE = S_OUT + OUT_SUM_FY + 1
-ROW_BYTES, OUT_AT = 8 * S_SIZE, 8 * S_OUT  # a row's bytes, and where the outputs start
+ROW_T, ROW_POS, ROW_ORN, ROW_VEL, ROW_OMG, ROW_JOINTS, ROW_AERO, ROW_OUT = 0, 1, 4, 8, 11, 14, 25, 27
+ROW_SIZE = ROW_OUT + OUT_SUM_FY + 1
+ROW_BYTES, OUT_AT = 8 * ROW_SIZE, 8 * ROW_OUT  # a row's bytes, and where the outputs start
 
 
 @dataclass(frozen=True)
@@ -180,23 +200,23 @@ class Measurement:
 
 class Samples:
     """The van's state every ``every`` physics steps, written by :meth:`VanSim.advance` inside its step loop
-    from the states the loop queries anyway (:meth:`VanSim.record_samples`): one row of ``S_SIZE`` floats per
-    sample (columns ``S_*``), ``rows[:n]`` not yet taken (:meth:`VanSim.take_samples`). ``latest`` is (t [s],
+    from the states the loop queries anyway (:meth:`VanSim.record_samples`): one row of ``ROW_SIZE`` floats per
+    sample (columns ``ROW_*``), ``rows[:n]`` not yet taken (:meth:`VanSim.take_samples`). ``latest`` is (t [s],
     CG position [m], quaternion (x, y, z, w), CG velocity [m/s]) of the newest sample taken at the end of a
     block (or the start), what a driver reads before the next block.
 
     ``every``: physics steps per sample; ``capacity``: rows allocated (doubled when full).
     """
 
-    # a row's first S_OUT values are packed from a tuple (numpy's assignment of a tuple cost 2 us a row), the
+    # a row's first ROW_OUT values are packed from a tuple (numpy's assignment of a tuple cost 2 us a row), the
     # step's outputs copied as bytes
-    _pack = struct.Struct(f"@{S_OUT}d").pack_into
+    _pack = struct.Struct(f"@{ROW_OUT}d").pack_into
 
     def __init__(self, every: int, capacity: int = 256):
         self.every = int(every)
         self.n = 0
         self.latest = None
-        self._alloc(np.empty((capacity, S_SIZE)))
+        self._alloc(np.empty((capacity, ROW_SIZE)))
 
     def _alloc(self, rows: np.ndarray) -> None:
         self.rows, self.capacity = rows, rows.shape[0]
@@ -297,6 +317,14 @@ def _rotate_inverse(q, v):
             r02 * v[0] + r12 * v[1] + r22 * v[2])
 
 
+def _wheel_out(out, i: int):
+    """Wheel ``i``'s world-frame tyre force [N], its point [m], the aligning torque vector [N m] and Fz [N]
+    from the step's outputs ``out`` (fullcar_bullet.kernels.OUT_*)."""
+    g, pt, m = OUT_G + 3 * i, OUT_POINT + 3 * i, OUT_MZV + 3 * i
+    return (tuple(out[g:g + 3].tolist()), tuple(out[pt:pt + 3].tolist()), tuple(out[m:m + 3].tolist()),
+            float(out[OUT_FZ + i]))
+
+
 class VanSim:
     """The van in a pybullet world, ready to step.
 
@@ -372,13 +400,13 @@ class VanSim:
         v, geo = self.vehicle, self.geometry
         links = links_for(v, "van")
         hf = self.ground.heightfield
-        if hf is None:
-            self.ground_id = world.add_plane(self.cid)
-        elif not self.ground.ray_cast:
-            # the step looks the road up in the grid itself (kernels.road_from_ground); nothing in Bullet
-            # touches the ground (the van has no collision shapes), so the heightfield body, whose set-up
-            # took a tenth of a 20 s ride run, is not built
+        if not self.ground.ray_cast:
+            # the step looks the road up itself (kernels.road_from_ground); nothing in Bullet touches the
+            # ground (the van has no collision shapes), so no ground body is built: a heightfield's set-up
+            # took a tenth of a 20 s ride run, even the plane's a third of a lane change's set-up
             self.ground_id = None
+        elif hf is None:
+            self.ground_id = world.add_plane(self.cid)
         else:
             self.ground_id = world.add_heightfield(self.cid, hf)
             world.add_flat_slab(self.cid, hf.x0 - SLAB_LENGTH, hf.x0, SLAB_HALF_WIDTH)
@@ -429,9 +457,14 @@ class VanSim:
             v_fwd = vxw * math.cos(ang) + vyw * math.sin(ang)
             pb.resetJointState(self.body, self.spin_j[i], 0.0, v_fwd / self.rolling_radius[i],
                                physicsClientId=self.cid)
-        self._measured = None  # (steps, base position, base velocity, steering joint states) of measure()
-        self._slip = np.zeros(8)  # carcass deflections ux (4), uy (4) [m] of the relaxation model
-        self._out = np.zeros(OUT_SIZE)  # the outputs of the last step (fullcar_bullet.kernels.OUT_*)
+        # (steps, base position, orientation, velocity, angular velocity, joint states) as measure() read them:
+        # set_controls and the next advance's first step use them instead of asking again
+        self._measured = None
+        # the step's state in one array (fullcar_bullet.kernels.W_*), with views of its parts: the carcass
+        # deflections ux (4), uy (4) [m] of the relaxation model and the outputs of the last step (OUT_*)
+        self._work = np.zeros(W_SIZE)
+        self._slip = self._work[W_SLIP:W_SLIP + 8]
+        self._out = self._work[W_OUT:W_OUT + OUT_SIZE]
         self.samples: Samples | None = None  # record_samples
         # the energy budget of the plausibility guard (see _check_plausible): the start's kinetic energy
         self.start_z = z_cg
@@ -439,6 +472,7 @@ class VanSim:
         self.steer_to = [float(steer[0]), float(steer[1])]
         self.drive_force = 0.0
         self.brake_force = 0.0
+        self._brakes = None  # the brake torques [N m] the spin joints' motors were last set to
         self.aero_force = (0.0, 0.0, 0.0)
         self.aero_point = (x0, y0, z_cg)
         # outputs of the last step
@@ -454,7 +488,7 @@ class VanSim:
         out[OUT_FZ:OUT_FZ + 4], out[OUT_TRAVEL:OUT_TRAVEL + 4] = loads, self.last_travel
         out[OUT_CLEAR:OUT_CLEAR + 4] = self.last_clearance
         self._prepare_rays()
-        self._const = self._loop_constants()
+        self._const = self._loop_constants({lk.name: lk for lk in links})
 
     def _prepare_rays(self):
         v, n = self.vehicle, self.rays_per_wheel
@@ -463,8 +497,9 @@ class VanSim:
         self.ray_offsets = (0.0,) if n == 1 else tuple(h * (2.0 * k / (n - 1) - 1.0) for k in range(n))
         self.ray_length = v.tyre.unloaded_radius + RAY_MARGIN
 
-    def _loop_constants(self) -> SimpleNamespace:
-        """Everything the step loop reads, computed once (attribute look-ups cost ~25 % of the RTF)."""
+    def _loop_constants(self, links: dict) -> SimpleNamespace:
+        """Everything the step loop reads, computed once (attribute look-ups cost ~25 % of the RTF);
+        ``links``: the van's links by name."""
         v, geo = self.vehicle, self.geometry
         rg = geo.rear
         fb = v.driveline.brake_balance_front
@@ -472,25 +507,30 @@ class VanSim:
         driven = (0, 1) if v.driveline.driven_axle == "front" else (2, 3)
         ray_cast = self.ground.ray_cast
         gnd, grid = pack_ground(self.ground.heightfield, SLAB_LENGTH, SLAB_HALF_WIDTH)
-        links = {lk.name: lk for lk in links_for(v, "van")}
+        sides = tuple(side_of(v.tyre.magic_formula, left) for left in (True, False, True, False))
+        # the constants in one array and the state in another (fullcar_bullet.kernels.pack_step, W_*): the step
+        # hands numba three arrays; the views are what the ray-cast step and the tests read
+        packed, (tp, van, leg_f, leg_r, kin, gnd, offsets, _) = pack_step(
+            pack_tyre(v, self.dt, self.ground.friction),
+            pack_van(geo.front.travel_per_q, self.front_arb.rate, rg.spring_half_track, rg.damper_half_track,
+                     rg.mount_dz, self.rear_arb.rate, self.ray_length),
+            pack_leg(self.front_leg), pack_leg(self.rear_leg), pack_kinematics(links), gnd,
+            np.array(self.ray_offsets), sides)
+        steer = self._work[W_CTL:W_CTL + C_SIZE]
+        steer[:] = pack_steer(self.dt, (_steered_inertia(links, "fl_hub"), _steered_inertia(links, "fr_hub"),
+                                        _steered_inertia(links, "rear_yaw")),
+                              (STEER_MOTOR_FORCE, STEER_MOTOR_FORCE, REAR_STEER_MOTOR_FORCE), self.aligning_torque,
+                              rg.half_track, geo.front.tilt, self.reference_step)
         return SimpleNamespace(
-            ray_cast=ray_cast, ground=gnd, grid=grid, ray_offsets=np.array(self.ray_offsets),
+            ray_cast=ray_cast, ground=gnd, grid=grid, ray_offsets=offsets, packed=packed, kinematics=kin,
             state_j=self.susp_j + self.spin_j + self.steer_j + [self.rear_steer_j], torque_j=self.torque_j,
-            wheel_l=self.wheel_l, spin_j=self.spin_j,
-            steer=pack_steer(self.dt, (_steered_inertia(links, "fl_hub"), _steered_inertia(links, "fr_hub"),
-                                       _steered_inertia(links, "rear_yaw")),
-                             (STEER_MOTOR_FORCE, STEER_MOTOR_FORCE, REAR_STEER_MOTOR_FORCE), self.aligning_torque,
-                             rg.half_track, geo.front.tilt, self.reference_step),
+            wheel_l=self.wheel_l, spin_j=self.spin_j, steer=steer,
             reference=self.reference_step, motor_j=self.steer_j + [self.rear_steer_j] + self.spin_j,
             steer_state_j=self.steer_j + [self.rear_steer_j, self.susp_j[3]],
             roll_steer=(v.front.roll_steer, v.rear.roll_steer), track_front=v.geometry.track_front,
-            van=pack_van(geo.front.travel_per_q, self.front_arb.rate, rg.spring_half_track, rg.damper_half_track,
-                         rg.mount_dz, self.rear_arb.rate, self.ray_length),
-            leg_f=pack_leg(self.front_leg), leg_r=pack_leg(self.rear_leg),
-            van_step=van_step_entry(self.rays_per_wheel) if ray_cast else van_step_ground_entry(),
-            tyre_params=pack_tyre(v, self.dt, self.ground.friction),
-            sides=tuple(side_of(v.tyre.magic_formula, left) for left in (True, False, True, False)),
-            mz_on=self.aligning_torque,
+            van=van, leg_f=leg_f, leg_r=leg_r,
+            van_step=van_step_entry(self.rays_per_wheel) if ray_cast else van_step_base_entry(),
+            tyre_params=tp, sides=sides, mz_on=self.aligning_torque,
             brake_share=[0.5 * fb * rr[0], 0.5 * fb * rr[1], 0.5 * (1.0 - fb) * rr[2], 0.5 * (1.0 - fb) * rr[3]],
             drive_share=[0.5 * rr[i] if i in driven else 0.0 for i in range(4)],
             n_rays=self.rays_per_wheel, ray_length=self.ray_length)
@@ -522,7 +562,7 @@ class VanSim:
         self.brake_force = max(0.0, float(brake_force))
         if update_aero:
             if self._measured is not None and self._measured[0] == self.steps:  # measure() read them
-                pos, vel = self._measured[1], self._measured[2]
+                pos, vel = self._measured[1], self._measured[3]
             else:
                 pos, _ = pb.getBasePositionAndOrientation(self.body, physicsClientId=self.cid)
                 vel, _ = pb.getBaseVelocity(self.body, physicsClientId=self.cid)
@@ -548,11 +588,13 @@ class VanSim:
         # once per block (held at zero speed with the brake torque as their limit, solved implicitly by
         # Bullet: the wheels lock without chatter; a motor with zero torque costs nothing, an active one
         # costs Bullet's constraint solver, about 0.3-0.5x a bare step)
-        if self._measured is not None and self._measured[0] == self.steps:  # measure() read them
-            steer_states = self._measured[3]
+        measured = self._measured if self._measured is not None and self._measured[0] == self.steps else None
+        if measured is not None:  # measure() read them at this step
+            js = measured[5]
+            steer_states = (js[8], js[9], js[10], js[3])
         else:
             steer_states = pb.getJointStates(body, c.steer_state_j, physicsClientId=cid)
-        (fl, _, *_), (fr, _, *_), (rs, _, *_), (psi0, vpsi0, *_) = steer_states
+        fl, fr, rs, (psi0, vpsi0) = steer_states[0][0], steer_states[1][0], steer_states[2][0], steer_states[3][:2]
         eps_f, eps_r = c.roll_steer
         block = n * dt
         # roll steer: the front wheels out of the turn by eps_f x suspension roll, the rear axle into it
@@ -564,48 +606,111 @@ class VanSim:
             pb.setJointMotorControlArray(body, c.motor_j, pb.VELOCITY_CONTROL, targetVelocities=rate + [0.0] * 4,
                                          forces=[STEER_MOTOR_FORCE] * 2 + [REAR_STEER_MOTOR_FORCE] + brakes,
                                          physicsClientId=cid)
-        else:
+        elif brakes != self._brakes:  # the motors keep their setting: sent only when it changes
             pb.setJointMotorControlArray(body, c.spin_j, pb.VELOCITY_CONTROL, targetVelocities=[0.0] * 4,
                                          forces=brakes, physicsClientId=cid)
-        ctl = c.steer
-        ctl[C_REF:C_REF + 3] = fl, fr, rs
-        ctl[C_RATE:C_RATE + 3] = rate
-        ctl[C_K] = 0.0
-        # --- bind everything the loop touches to locals (engine notes 3.3) ---------------------------
+            self._brakes = brakes
+        # what the block sets for the compiled step, each part in one assignment: the steering ramp (start
+        # angles, rates, step count), the drive torques on the driven wheels (open differential), the ground's
+        # vertical velocities (4, [m/s]; rigs whose "road" moves, zero on a road), the drag and its point
+        work = self._work
+        work[W_CTL + C_REF:W_CTL + C_K + 1] = (fl, fr, rs, *rate, 0.0)
+        d = self.drive_force
+        aero_f, aero_p = self.aero_force, self.aero_point
+        gv = (0.0, 0.0, 0.0, 0.0) if ground_velocity is None else ground_velocity
+        work[W_DRIVE:W_SIZE] = (*[f * d for f in c.drive_share], *gv, *aero_f, *aero_p)
+        if c.ray_cast or c.reference:
+            self._advance_general(n)
+        else:
+            # --- the hot loop: locals only, positional pybullet arguments (engine notes 3.3) ----------------
+            get_joints, get_base, get_velocity = pb.getJointStates, pb.getBasePositionAndOrientation, pb.getBaseVelocity
+            set_motors, apply_force, apply_torque, step = (pb.setJointMotorControlArray, pb.applyExternalForce,
+                                                           pb.applyExternalTorque, pb.stepSimulation)
+            TORQUE, WORLD = pb.TORQUE_CONTROL, pb.WORLD_FRAME
+            state_j, torque_j, van, packed, grid = c.state_j, c.torque_j, c.van_step, c.packed, c.grid
+            # the first step's states: what measure() read at this step, if it did
+            ahead = None if measured is None else measured[1:]
+            s0, take, every, due = self._sampling()
+            for j in range(n):
+                if ahead is None:
+                    js = get_joints(body, state_j, cid)
+                    bp, bo = get_base(body, cid)
+                    bv, bw = get_velocity(body, cid)
+                else:
+                    bp, bo, bv, bw, js = ahead
+                    ahead = None
+                if j == due:  # record_samples: the state after the step before
+                    take(s0 + j, js, bp, bo, bv, bw)
+                    due += every
+                # every suspension and tyre force in one compiled call (fullcar_bullet.kernels.van_step_base),
+                # which finds the wheels from the base's state and the joints', and looks the road up under
+                # them; the joint states are unpacked here: handing numba the nested tuples cost more
+                (q_fl, v_fl, _, _), (q_fr, v_fr, _, _), (q_h, v_h, _, _), (psi, v_psi, _, _), (_, w_fl, _, _), \
+                    (_, w_fr, _, _), (_, w_rl, _, _), (_, w_rr, _, _), (d_fl, u_fl, _, _), (d_fr, u_fr, _, _), \
+                    (d_r, u_r, _, _) = js
+                forces, base_f, base_t = van(packed, grid, work, q_fl, v_fl, q_fr, v_fr, q_h, v_h, psi, v_psi, w_fl,
+                                             w_fr, w_rl, w_rr, d_fl, u_fl, d_fr, u_fr, d_r, u_r, bp, bo, bv, bw)
+                # positional (pybullet matches keywords by name, about 0.3 us a call); in TORQUE_CONTROL the
+                # target and gain sequences are read and ignored, so the forces stand in for them
+                set_motors(body, torque_j, TORQUE, forces, forces, forces, forces, forces, cid)
+                apply_force(body, -1, base_f, aero_p, WORLD, cid)
+                apply_torque(body, -1, base_t, WORLD, cid)
+                step(cid)
+        self.steps += n
+        self.t = self.steps * dt
+        if n > 0:
+            o = self._out[:OUT_SUM_FY + 1].tolist()
+            self.last_Fz, self.last_Fx, self.last_Fy = o[OUT_FZ:OUT_FZ + 4], o[OUT_FX:OUT_FX + 4], o[OUT_FY:OUT_FY + 4]
+            self.last_Mz = o[OUT_MZ:OUT_MZ + 4] if c.mz_on else [0.0] * 4
+            self.last_travel = o[OUT_TRAVEL:OUT_TRAVEL + 4]
+            self.last_clearance = o[OUT_CLEAR:OUT_CLEAR + 4]
+            self.last_force = (o[OUT_SUM_FX] + aero_f[0], o[OUT_SUM_FY] + aero_f[1])
+            if self.samples is not None and self.steps % self.samples.every == 0:
+                self._sample_now()
+
+    def _sampling(self):
+        """(steps so far, the sample writer, steps per sample, the step of the block at which the next
+        sample is due: -1 without record_samples) for a block's loop; a block's last sample is taken after it
+        (_sample_now)."""
+        s0 = self.steps
+        if self.samples is None:
+            return s0, None, 0, -1
+        every = self.samples.every
+        return s0, self._sample, every, every - s0 % every
+
+    def _advance_general(self, n: int):
+        """``n`` steps of :meth:`advance` on cast rays (``Ground(ray_cast=True)``: the wheels' link states,
+        pybullet's ``rayTestBatch`` and :func:`fullcar_bullet.kernels.van_step`) or with the reference step
+        (each tyre's force at its contact point and its aligning torque applied by pybullet), with the block's
+        controls already set."""
+        cid, body, c = self.cid, self.body, self._const
         get_joints, get_links, rays = pb.getJointStates, pb.getLinkStates, pb.rayTestBatch
+        get_base, get_velocity = pb.getBasePositionAndOrientation, pb.getBaseVelocity
         set_motors, apply_force, step = pb.setJointMotorControlArray, pb.applyExternalForce, pb.stepSimulation
         apply_torque = pb.applyExternalTorque
         TORQUE, WORLD = pb.TORQUE_CONTROL, pb.WORLD_FRAME
         state_j, torque_j, wheel_l = c.state_j, c.torque_j, c.wheel_l
         van, tp, cfg, leg_f, leg_r, sides = c.van_step, c.tyre_params, c.van, c.leg_f, c.leg_r, c.sides
-        mz_on, n_rays, L = c.mz_on, c.n_rays, c.ray_length
-        # drive: equal torques on the driven wheels (open differential)
-        drive_t = tuple(f * self.drive_force for f in c.drive_share)
-        gv = (0.0, 0.0, 0.0, 0.0) if ground_velocity is None else tuple(float(g) for g in ground_velocity)
-        slip, out = self._slip, self._out
-        aero_f, aero_p = self.aero_force, self.aero_point
-        ray_cast, gnd, grid, offsets, reference = c.ray_cast, c.ground, c.grid, c.ray_offsets, c.reference
-        # record_samples: a sample is the state after a step, written at the top of the next one from its
-        # queries (the block's last one after the loop); due counts the steps into the block
-        s0, take = self.steps, self._sample
-        every = self.samples.every if self.samples is not None else 0
-        due = every - s0 % every if every else -1
+        mz_on, n_rays, L, packed, grid = c.mz_on, c.n_rays, c.ray_length, c.packed, c.grid
+        work, ctl, slip, out = self._work, c.steer, self._slip, self._out
+        w = work.tolist()
+        drive_t, gv = tuple(w[W_DRIVE:W_DRIVE + 4]), tuple(w[W_GV:W_GV + 4])
+        aero_f, aero_p = tuple(w[W_AERO_F:W_AERO_F + 3]), tuple(w[W_AERO_P:W_AERO_P + 3])
+        ray_cast, reference = c.ray_cast, c.reference
+        s0, take, every, due = self._sampling()
         for j in range(n):
-            js = get_joints(body, state_j, physicsClientId=cid)
-            ls = get_links(body, wheel_l, computeLinkVelocity=1, computeForwardKinematics=1, physicsClientId=cid)
-            if j == due:
-                take(s0 + j, js, ls)
+            js = get_joints(body, state_j, cid)
+            if j == due:  # record_samples: the state after the step before
+                take(s0 + j, js, *get_base(body, cid), *get_velocity(body, cid))
                 due += every
-            # every suspension and tyre force in one compiled call (fullcar_bullet.kernels.van_step_ground,
-            # which also looks the road up under the wheels, or van_step on cast rays) on the states it
-            # needs, unpacked here: handing numba the whole nested tuples cost more than the forces
             (q_fl, v_fl, _, _), (q_fr, v_fr, _, _), (q_h, v_h, _, _), (psi, v_psi, _, _), \
                 (a_fl, w_fl, _, _), (a_fr, w_fr, _, _), (a_rl, w_rl, _, _), (a_rr, w_rr, _, _), \
                 (d_fl, u_fl, _, _), (d_fr, u_fr, _, _), (d_r, u_r, _, _) = js
-            st = (d_fl, u_fl, d_fr, u_fr, d_r, u_r, a_fl, a_fr, a_rl, a_rr)
-            (p0, o0, _, _, _, _, v0, r0), (p1, o1, _, _, _, _, v1, r1), (p2, o2, _, _, _, _, v2, r2), \
-                (p3, o3, _, _, _, _, v3, r3) = ls
             if ray_cast:  # rays straight down from the wheel centres (spread along the heading if n_rays > 1)
+                ls = get_links(body, wheel_l, 1, 1, cid)
+                st = (d_fl, u_fl, d_fr, u_fr, d_r, u_r, a_fl, a_fr, a_rl, a_rr)
+                (p0, o0, _, _, _, _, v0, r0), (p1, o1, _, _, _, _, v1, r1), (p2, o2, _, _, _, _, v2, r2), \
+                    (p3, o3, _, _, _, _, v3, r3) = ls
                 if n_rays == 1:
                     frm = [p0, p1, p2, p3]
                     to = [(x, y, z - L) for x, y, z in frm]
@@ -615,11 +720,13 @@ class VanSim:
                     tp, cfg, leg_f, leg_r, q_fl, v_fl, q_fr, v_fr, q_h, v_h, psi, v_psi, w_fl, w_fr, w_rl, w_rr, st,
                     p0, o0, v0, r0, p1, o1, v1, r1, p2, o2, v2, r2, p3, o3, v3, r3, rays(frm, to, physicsClientId=cid),
                     drive_t, gv, sides, ctl, aero_f, aero_p, slip, out)
-            else:
-                joint_forces, base_f, base_t, wheels = van(
-                    tp, cfg, leg_f, leg_r, q_fl, v_fl, q_fr, v_fr, q_h, v_h, psi, v_psi, w_fl, w_fr, w_rl, w_rr, st,
-                    p0, o0, v0, r0, p1, o1, v1, r1, p2, o2, v2, r2, p3, o3, v3, r3, gnd, grid, offsets, drive_t, gv,
-                    sides, ctl, aero_f, aero_p, slip, out)
+            else:  # the road looked up (fullcar_bullet.kernels.van_step_base); the tyres' loads are in ``out``
+                bp, bo = get_base(body, cid)
+                bv, bw = get_velocity(body, cid)
+                joint_forces, base_f, base_t = van(packed, grid, work, q_fl, v_fl, q_fr, v_fr, q_h, v_h, psi, v_psi,
+                                                   w_fl, w_fr, w_rl, w_rr, d_fl, u_fl, d_fr, u_fr, d_r, u_r, bp, bo, bv,
+                                                   bw)
+                wheels = [_wheel_out(out, i) for i in range(4)]
             set_motors(body, torque_j, TORQUE, forces=joint_forces, physicsClientId=cid)
             if reference:  # each tyre at its contact point, the drag at the CG
                 for link, (force, point, torque, fz) in zip(wheel_l, wheels):
@@ -632,17 +739,6 @@ class VanSim:
                 apply_force(body, -1, base_f, aero_p, WORLD, physicsClientId=cid)
                 apply_torque(body, -1, base_t, WORLD, physicsClientId=cid)
             step(physicsClientId=cid)
-        self.steps += n
-        self.t = self.steps * dt
-        if n > 0:
-            o = out.tolist()
-            self.last_Fz, self.last_Fx, self.last_Fy = o[OUT_FZ:OUT_FZ + 4], o[OUT_FX:OUT_FX + 4], o[OUT_FY:OUT_FY + 4]
-            self.last_Mz = o[OUT_MZ:OUT_MZ + 4] if mz_on else [0.0] * 4
-            self.last_travel = o[OUT_TRAVEL:OUT_TRAVEL + 4]
-            self.last_clearance = o[OUT_CLEAR:OUT_CLEAR + 4]
-            self.last_force = (o[OUT_SUM_FX] + aero_f[0], o[OUT_SUM_FY] + aero_f[1])
-            if every and self.steps % every == 0:
-                self._sample_now()
 
     def steering_torques(self) -> tuple[float, float]:
         """The actuator torques [N m] the steering applied to the front wheels FL, FR in the last step: the
@@ -712,8 +808,7 @@ class VanSim:
         """(roll, pitch, yaw [rad], roll rate, pitch rate about the body axes [rad/s]) of the base state at
         time ``t`` [s] (position ``pos`` [m], quaternion ``orn``, velocity ``vel`` [m/s], angular velocity
         ``omg`` [rad/s]); SimulationError if it is not finite or not plausible (the guard above)."""
-        # one sum: NaN and infinity carry through it (finite values large enough to overflow it would be
-        # far beyond the guard's energy budget anyway)
+        # one test for all thirteen: a non-finite component makes the sum non-finite
         if not math.isfinite(sum(pos) + sum(orn) + sum(vel) + sum(omg)):
             raise SimulationError(f"the full car diverged at t = {t:.3f} s (non-finite body state)")
         roll, pitch, yaw = euler_from_quaternion(orn)
@@ -722,35 +817,35 @@ class VanSim:
         return roll, pitch, yaw, p, q
 
     def measure(self) -> Measurement:
-        """The state after the last step (a few extra pybullet calls; call it at the sample rate)."""
+        """The state after the last step (four pybullet queries; call it at the sample rate)."""
         cid, body = self.cid, self.body
-        pos, orn = pb.getBasePositionAndOrientation(body, physicsClientId=cid)
-        vel, omg = pb.getBaseVelocity(body, physicsClientId=cid)
+        pos, orn = pb.getBasePositionAndOrientation(body, cid)
+        vel, omg = pb.getBaseVelocity(body, cid)
         roll, pitch, yaw, p, q = self._checked_state(self.t, pos, orn, vel, omg)
         r = omg[2]  # yaw velocity about the vertical (ISO 8855 intermediate axes); p, q about the body axes
-        steer_states = pb.getJointStates(body, self._const.steer_state_j, physicsClientId=cid)
-        steer = (steer_states[0][0], steer_states[1][0])
-        rear_steer = steer_states[2][0]
+        js = pb.getJointStates(body, self._const.state_j, cid)
         # what set_controls and the next advance read at this step (the same state: no extra queries)
-        self._measured = (self.steps, pos, vel, steer_states)
-        ls = pb.getLinkStates(body, self.wheel_l, computeForwardKinematics=1, physicsClientId=cid)
-        poses = tuple(tuple(s[4]) + tuple(s[5]) for s in ls)
+        self._measured = (self.steps, pos, orn, vel, omg, js)
+        (_, _, _, _, c0, q0), (_, _, _, _, c1, q1), (_, _, _, _, c2, q2), (_, _, _, _, c3, q3) = pb.getLinkStates(
+            body, self.wheel_l, 0, 1, cid)
         fx, fy = self.last_force
         cy, sy = math.cos(yaw), math.sin(yaw)
         m = self.total_mass
-        lift = tuple(0.0 if f > 0.0 else 1.0 for f in self.last_Fz)
+        f0, f1, f2, f3 = fz = tuple(self.last_Fz)
         return Measurement(
-            t=self.t, position=tuple(pos), orientation=tuple(orn), roll=roll, pitch=pitch, yaw=yaw,
-            roll_rate=p, pitch_rate=q, yaw_rate=r, velocity=tuple(vel), speed=math.hypot(vel[0], vel[1]),
-            ax=(fx * cy + fy * sy) / m, ay=(-fx * sy + fy * cy) / m, steer=steer,
-            Fz=tuple(self.last_Fz), Fx=tuple(self.last_Fx), Fy=tuple(self.last_Fy),
-            travel=tuple(self.last_travel), wheel_lift=lift, clearance=tuple(self.last_clearance),
-            wheel_poses=poses, rear_steer=rear_steer)
+            t=self.t, position=pos, orientation=orn, roll=roll, pitch=pitch, yaw=yaw,
+            roll_rate=p, pitch_rate=q, yaw_rate=r, velocity=vel, speed=math.hypot(vel[0], vel[1]),
+            ax=(fx * cy + fy * sy) / m, ay=(-fx * sy + fy * cy) / m, steer=(js[8][0], js[9][0]),
+            Fz=fz, Fx=tuple(self.last_Fx), Fy=tuple(self.last_Fy), travel=tuple(self.last_travel),
+            wheel_lift=(0.0 if f0 > 0.0 else 1.0, 0.0 if f1 > 0.0 else 1.0, 0.0 if f2 > 0.0 else 1.0,
+                        0.0 if f3 > 0.0 else 1.0),
+            clearance=tuple(self.last_clearance), wheel_poses=(c0 + q0, c1 + q1, c2 + q2, c3 + q3),
+            rear_steer=js[10][0])
 
     # ------------------------------------------------------------------------------------------------
     # Samples inside the step loop (a ride records 500 per second): the same state as measure() at the same
-    # instants, from the joint and wheel link states the loop queries and the compiled step's outputs, plus
-    # the base state (two queries), written to a numpy row; the derived quantities are computed per block.
+    # instants, from the joint and base states the loop queries and the compiled step's outputs, written to
+    # a numpy row; the derived quantities and the wheels' frames are computed per block.
     def record_samples(self, every: int) -> Samples:
         """From now on sample the state every ``every`` physics steps inside :meth:`advance` (a block's
         steps should be a multiple of it, so that each block ends with a sample); the present state is the
@@ -762,42 +857,37 @@ class VanSim:
         if not (isinstance(every, int) and every >= 1):
             raise ValueError(f"every must be a number of steps >= 1, got {every!r}")
         self.samples = Samples(every)
-        self._out_bytes = memoryview(self._out[:S_SIZE - S_OUT]).cast("B")  # what a row copies of the outputs
+        self._out_bytes = memoryview(self._out[:ROW_SIZE - ROW_OUT]).cast("B")  # what a row copies of the outputs
         self._sample_now()
         return self.samples
 
-    def _sample(self, steps, js, ls):
-        """Write the sample of the state after step ``steps`` from the step loop's joint states ``js``
-        (``state_j``) and wheel link states ``ls``, the base state and the outputs of the step before; returns
-        the base position, quaternion, velocity and angular velocity."""
-        cid, body = self.cid, self.body
-        pos, orn = pb.getBasePositionAndOrientation(body, physicsClientId=cid)
-        vel, omg = pb.getBaseVelocity(body, physicsClientId=cid)
+    def _sample(self, steps, js, pos, orn, vel, omg):
+        """Write the sample of the state after step ``steps``: the step loop's joint states ``js``
+        (``state_j``), the base's position ``pos`` [m], quaternion ``orn``, velocity ``vel`` [m/s] and angular
+        velocity ``omg`` [rad/s], and the outputs of the step before (the wheels' frames follow from the base
+        and the joints when the samples are taken)."""
         a, s = self.aero_force, self.samples
         n = s.n
         if n == s.capacity:
             s.grow()
-        (_, _, _, _, p0, o0, *_), (_, _, _, _, p1, o1, *_), (_, _, _, _, p2, o2, *_), (_, _, _, _, p3, o3, *_) = ls
-        # js[8], js[9], js[10]: the steering joints FL, FR and the rear axle's (state_j's order)
         at = n * ROW_BYTES
-        s._pack(s.bytes, at, steps * self.dt, *pos, *orn, *vel, *omg, js[8][0], js[9][0], js[10][0], a[0], a[1],
-                *p0, *o0, *p1, *o1, *p2, *o2, *p3, *o3)
+        s._pack(s.bytes, at, steps * self.dt, *pos, *orn, *vel, *omg, js[0][0], js[1][0], js[2][0], js[3][0],
+                js[4][0], js[5][0], js[6][0], js[7][0], js[8][0], js[9][0], js[10][0], a[0], a[1])
         s.bytes[at + OUT_AT:at + ROW_BYTES] = self._out_bytes
         s.n = n + 1
-        return pos, orn, vel, omg
 
     def _sample_now(self) -> None:
-        """Sample the present state (the start, or a block's end) and check that it is finite; keep what
-        set_controls and the next advance read of it (the steering states: js[8:11] and the rear axle's roll,
-        js[3])."""
+        """Sample the present state (the start, or a block's end) and check that it is finite; keep its queries as
+        measure() does, for set_controls and the next block's first step."""
         cid, body = self.cid, self.body
-        js = pb.getJointStates(body, self._const.state_j, physicsClientId=cid)
-        ls = pb.getLinkStates(body, self.wheel_l, computeForwardKinematics=1, physicsClientId=cid)
-        pos, orn, vel, omg = self._sample(self.steps, js, ls)
+        pos, orn = pb.getBasePositionAndOrientation(body, cid)
+        vel, omg = pb.getBaseVelocity(body, cid)
+        js = pb.getJointStates(body, self._const.state_j, cid)
+        self._sample(self.steps, js, pos, orn, vel, omg)
         # what the driver reads is finite; the guard itself runs on every sample when they are taken
         if not math.isfinite(sum(pos) + sum(orn) + sum(vel) + sum(omg)):
             raise SimulationError(f"the full car diverged at t = {self.t:.3f} s (non-finite body state)")
-        self._measured = (self.steps, pos, vel, (js[8], js[9], js[10], js[3]))
+        self._measured = (self.steps, pos, orn, vel, omg, js)
         self.samples.latest = (self.t, pos, orn, vel)
 
     def take_samples(self) -> tuple[dict, SimulationError | None]:
@@ -808,8 +898,8 @@ class VanSim:
         s = self.samples
         r = s.rows[:s.n].copy()
         s.n = 0
-        t, pos, vel, omg = r[:, S_T], r[:, S_POS:S_POS + 3], r[:, S_VEL:S_VEL + 3], r[:, S_OMG:S_OMG + 3]
-        x, y, z, w = r[:, S_ORN:S_ORN + 4].T
+        t, pos, vel, omg = r[:, ROW_T], r[:, ROW_POS:ROW_POS + 3], r[:, ROW_VEL:ROW_VEL + 3], r[:, ROW_OMG:ROW_OMG + 3]
+        x, y, z, w = r[:, ROW_ORN:ROW_ORN + 4].T
         # euler_from_quaternion and _rotate_inverse on the arrays
         roll = np.arctan2(2.0 * (w * x + y * z), 1.0 - 2.0 * (x * x + y * y))
         pitch = np.arcsin(np.clip(2.0 * (w * y - z * x), -1.0, 1.0))
@@ -818,27 +908,28 @@ class VanSim:
         p = (1 - 2 * (y * y + z * z)) * wx + 2 * (x * y + w * z) * wy + 2 * (x * z - w * y) * wz
         q = 2 * (x * y - w * z) * wx + (1 - 2 * (x * x + z * z)) * wy + 2 * (y * z + w * x) * wz
         v = vel.T
-        bad = ~np.isfinite(r[:, S_POS:S_STEER]).all(axis=1) | (pos[:, 2] - self.start_z > self.MAX_RISE)
+        bad = ~np.isfinite(r[:, ROW_POS:ROW_JOINTS]).all(axis=1) | (pos[:, 2] - self.start_z > self.MAX_RISE)
         bad |= (self._energy(v, (p, q, wz), pos[:, 2]) > self._energy_budget(t)) | (np.abs(pitch) > self.MAX_PITCH)
         n, error = len(t), None
         for i in np.flatnonzero(bad):  # the guard's own verdict and message on the first failing sample
             try:
-                self._checked_state(float(t[i]), tuple(pos[i]), tuple(r[i, S_ORN:S_ORN + 4]), tuple(vel[i]),
+                self._checked_state(float(t[i]), tuple(pos[i]), tuple(r[i, ROW_ORN:ROW_ORN + 4]), tuple(vel[i]),
                                     tuple(omg[i]))
             except SimulationError as e:
                 n, error = int(i), e
                 break
-        fx, fy = r[:, S_OUT + OUT_SUM_FX] + r[:, S_AERO], r[:, S_OUT + OUT_SUM_FY] + r[:, S_AERO + 1]
+        fx, fy = r[:, ROW_OUT + OUT_SUM_FX] + r[:, ROW_AERO], r[:, ROW_OUT + OUT_SUM_FY] + r[:, ROW_AERO + 1]
         cy, sy, m = np.cos(yaw), np.sin(yaw), self.total_mass
-        o = S_OUT
+        o, j = ROW_OUT, ROW_JOINTS
         fz = r[:, o + OUT_FZ:o + OUT_FZ + 4]
-        cols = dict(t=t, position=pos, orientation=r[:, S_ORN:S_ORN + 4], roll=roll, pitch=pitch, yaw=yaw,
+        wheels = np.empty((len(t), 4, 7))
+        wheel_frames(self._const.kinematics, r[:, ROW_POS:ROW_VEL], np.ascontiguousarray(r[:, j:j + 11]), wheels)
+        cols = dict(t=t, position=pos, orientation=r[:, ROW_ORN:ROW_ORN + 4], roll=roll, pitch=pitch, yaw=yaw,
                     roll_rate=p, pitch_rate=q, yaw_rate=wz, velocity=vel, speed=np.hypot(v[0], v[1]),
-                    ax=(fx * cy + fy * sy) / m, ay=(-fx * sy + fy * cy) / m, steer=r[:, S_STEER:S_STEER + 2],
+                    ax=(fx * cy + fy * sy) / m, ay=(-fx * sy + fy * cy) / m, steer=r[:, j + 8:j + 10],
                     Fz=fz, Fx=r[:, o + OUT_FX:o + OUT_FX + 4], Fy=r[:, o + OUT_FY:o + OUT_FY + 4],
                     travel=r[:, o + OUT_TRAVEL:o + OUT_TRAVEL + 4], wheel_lift=np.where(fz > 0.0, 0.0, 1.0),
-                    clearance=r[:, o + OUT_CLEAR:o + OUT_CLEAR + 4],
-                    wheel_poses=r[:, S_WHEELS:S_OUT].reshape(-1, 4, 7), rear_steer=r[:, S_STEER + 2])
+                    clearance=r[:, o + OUT_CLEAR:o + OUT_CLEAR + 4], wheel_poses=wheels, rear_steer=r[:, j + 10])
         if n < len(t):
             cols = {k: a[:n] for k, a in cols.items()}
         return cols, error
