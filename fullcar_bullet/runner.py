@@ -369,6 +369,7 @@ def _run_combined(ctx: _Context) -> RunRecord:
 
 
 CONTROL_DT = 0.01  # s: the ride's driver and speed controller update rate
+TAKE_BLOCKS = 2  # the ride's samples are taken every two record blocks (0.5 s at 500 Hz)
 
 
 def ride_road(m: Manoeuvre, vehicle: Vehicle, seed: int | None = None):
@@ -466,7 +467,7 @@ def _run_ride(ctx: _Context) -> RunRecord:
                     samples.n = checked + i + 1
                     break
             checked = samples.n
-            if checked >= session.block_samples:
+            if checked >= TAKE_BLOCKS * session.block_samples:  # in bulk: numpy's cost is per call
                 _take_samples(sim, session)
                 checked = 0
             ctx.advance(sim, delta, drive, brake, block)

@@ -169,15 +169,17 @@ class Session:
             "target_speed": target_speed, "wheel_clearance": c["clearance"],
             "steer_left": steer[:, 0], "steer_right": steer[:, 1],
         }
-        block = RecordBlock(
-            t=np.asarray(t, dtype=float),
-            signals={k: np.asarray(v, dtype=float) for k, v in sig.items()},  # the columns are this block's own
-            body_pose=np.concatenate([pos, c["orientation"]], axis=1),
-            wheel_poses=np.asarray(c["wheel_poses"], dtype=float),
-        )
-        self.blocks.append(block)
-        if self.recorder is not None:
-            self.recorder.append(block)
+        t, sig = np.asarray(t, dtype=float), {k: np.asarray(v, dtype=float) for k, v in sig.items()}
+        pose, wheels = np.concatenate([pos, c["orientation"]], axis=1), np.asarray(c["wheel_poses"], dtype=float)
+        # samples that arrive in larger batches (add_samples) are recorded in blocks of about block_samples
+        parts = max(1, round(t.size / self.block_samples))
+        bounds = [t.size * k // parts for k in range(parts + 1)]
+        for i, j in zip(bounds[:-1], bounds[1:]):
+            block = RecordBlock(t=t[i:j], signals={k: v[i:j] for k, v in sig.items()}, body_pose=pose[i:j],
+                                wheel_poses=wheels[i:j])
+            self.blocks.append(block)
+            if self.recorder is not None:
+                self.recorder.append(block)
 
     def finish(self, summary: dict) -> RunRecord:
         """Flush the last block and return the complete record (the recorder, if any, gets it too).
