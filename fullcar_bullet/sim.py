@@ -33,8 +33,10 @@ is per call (each query copies the whole body state, and each joint named costs 
    the brake torque as their limit, sent when a control block changes them), active only while braking.
 
 :meth:`VanSim.measure` reads the joints and the base at the sample rate, and the next block's first step
-uses what it read. With the road looked up, nothing in Bullet touches the ground, so no ground body is
-built; ``docs/performance.md`` has the measured costs of each call.
+uses what it read. :meth:`VanSim.record_samples` instead takes samples inside the loop from the states each
+step queries (a ride's 500 Hz), the wheels' frames computed from the base and the joints when they are
+taken. With the road looked up, nothing in Bullet touches the ground, so no ground body is built;
+``docs/performance.md`` has the measured costs of each call.
 
 ``reference_step=True`` runs the straightforward step the fast one is checked against: each tyre's force
 applied at its contact point and its aligning torque on the wheel, the steering by Bullet's velocity
