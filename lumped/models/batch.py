@@ -10,6 +10,17 @@ from lumped.errors import SimulationError
 from lumped.models.statespace import check_dt
 
 
+def check_step(design, dt: float, model: str) -> None:
+    """ValueError when RK4 at step ``dt`` [s] is unstable for ``design``: ``check_dt`` against the design's
+    ``max_stable_dt``, which is computed only when the cheap bound (``design.certainly_stable``,
+    :mod:`lumped.models.stability`) cannot prove the step stable. Same outcome and message as the exact check.
+
+    ``design``: the model parameters (quarter or half car); ``model``: the model's name for the message.
+    """
+    if not design.certainly_stable(dt):
+        check_dt(dt, design.max_stable_dt, model)
+
+
 def simulate_designs(designs: list, linear_response: Callable, rk4_batch: Callable, respond: Callable,
                      n_rows: int, n_samples: int, dt: float, model: str) -> list:
     """Linear designs through ``linear_response(design)`` (None when the run left the linear regime);
@@ -39,7 +50,7 @@ def simulate_designs(designs: list, linear_response: Callable, rk4_batch: Callab
                 res[i] = r
                 continue
         try:
-            check_dt(dt, d.max_stable_dt, model)
+            check_step(d, dt, model)
         except ValueError as e:
             res[i] = SimulationError(str(e))
             continue

@@ -57,12 +57,13 @@ def check(t: np.ndarray, travels: list[np.ndarray], leg: SuspensionLeg, model: s
     lo = -(leg.rebound_stop.clearance + rebound)
     first = []
     for s in travels:
-        over = np.nonzero(s > hi)[0]
-        if over.size:
+        # the extremes first: a plausible run (nearly every run) needs no index search
+        over = np.nonzero(s > hi)[0] if s.max() > hi else ()
+        if len(over):
             first.append((over[0], f"the suspension travel {s[over[0]] * 1e3:.0f} mm passes the bump stop's solid "
                                    f"point ({hi * 1e3:.0f} mm)"))
-        under = np.nonzero(s < lo)[0]
-        if under.size:
+        under = np.nonzero(s < lo)[0] if s.min() < lo else ()
+        if len(under):
             first.append((under[0], f"the droop {-s[under[0]] * 1e3:.0f} mm loads the rebound stop with more than "
                                     f"{STOP_LOAD_FACTOR:g} times the static load (limit {-lo * 1e3:.0f} mm)"))
     if roll is not None:

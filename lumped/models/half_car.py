@@ -33,10 +33,10 @@ import numpy as np
 
 from lumped.errors import SimulationError, check_parameters
 from lumped.excitation.inputs import TrackInput
-from lumped.models import guards, kernels
-from lumped.models.batch import simulate_designs
+from lumped.models import guards, kernels, stability
+from lumped.models.batch import check_step, simulate_designs
 from lumped.models.response import TimeResponse
-from lumped.models.statespace import RK4_STABILITY_LIMIT, StateSpace, check_dt, integrate_linear, output_rows
+from lumped.models.statespace import RK4_STABILITY_LIMIT, StateSpace, integrate_linear, output_rows
 from lumped.vehicle.characteristics import AntiRollBar, SuspensionLeg
 from lumped.vehicle.description import GRAVITY, Vehicle
 
@@ -130,6 +130,20 @@ class HalfCarParams:
         A, _ = _matrices(self, k, c)
         return RK4_STABILITY_LIMIT / float(np.max(np.abs(np.linalg.eigvals(A))))
 
+    def certainly_stable(self, dt: float) -> bool:
+        """True when a cheap bound (:mod:`lumped.models.stability`) proves that RK4 at step ``dt`` [s] is
+        within :attr:`max_stable_dt`; False says nothing (the exact check decides).
+
+        ``dt``: the integration step [s].
+        """
+        key = (self.sprung_mass, self.roll_inertia, self.axle_mass, self.axle_roll_inertia, self.tyre_stiffness,
+               self.tyre_damping, self.spring_half_track, self.damper_half_track, self.tyre_half_track,
+               self.arb_rate)
+        parts = _STABILITY_PARTS.get(key)
+        if parts is None:
+            parts = _STABILITY_PARTS[key] = stability.affine_parts(lambda k, c: _matrices(self, k, c)[0])
+        return stability.certainly_stable(dt, self.leg, parts)
+
     def packed(self) -> tuple[np.ndarray, np.ndarray]:
         hp = np.array([self.sprung_mass, self.roll_inertia, self.axle_mass, self.axle_roll_inertia,
                        self.tyre_stiffness, self.tyre_damping, 1.0 if self.tyre_liftoff else 0.0,
@@ -188,6 +202,9 @@ def rhs(t: float, x, u, p: HalfCarParams) -> np.ndarray:
     tm = yt * (tL - tR)
     return np.array([x[4], x[5], x[6], x[7], fz / p.sprung_mass, mz / p.roll_inertia,
                      (tz - fz) / p.axle_mass, (tm - mz) / p.axle_roll_inertia])
+
+
+_STABILITY_PARTS: dict[tuple, tuple] = {}  # HalfCarParams.certainly_stable: per set of the model's other parameters
 
 
 def _matrices(p: HalfCarParams, k: float, c: float):
@@ -362,7 +379,7 @@ def simulate(p: HalfCarParams, left: TrackInput, right: TrackInput, x0=None) -> 
 
 
 def _simulate_rk4(p, left, right, x0):
-    check_dt(left.dt, p.max_stable_dt, "half car")
+    check_step(p, left.dt, "half car")
     leg, hp = p.packed()
     out = np.empty((16, left.n_steps + 1))
     bad = kernels.half_car_rk4(leg, hp, left.dt, left.z, left.zd, right.z, right.zd, x0, out)

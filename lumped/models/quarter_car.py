@@ -21,16 +21,16 @@ b_s = c, k_s = k, b_u = c_t, k_u = k_t.
 from __future__ import annotations
 
 from dataclasses import dataclass, replace
-from functools import cached_property
+from functools import cached_property, lru_cache
 
 import numpy as np
 
 from lumped.errors import SimulationError, check_parameters
 from lumped.excitation.inputs import TrackInput
-from lumped.models import guards, kernels
-from lumped.models.batch import simulate_designs
+from lumped.models import guards, kernels, stability
+from lumped.models.batch import check_step, simulate_designs
 from lumped.models.response import TimeResponse
-from lumped.models.statespace import RK4_STABILITY_LIMIT, StateSpace, check_dt, integrate_linear, output_rows
+from lumped.models.statespace import RK4_STABILITY_LIMIT, StateSpace, integrate_linear, output_rows
 from lumped.vehicle.characteristics import SuspensionLeg
 from lumped.vehicle.description import GRAVITY, Vehicle
 
@@ -96,6 +96,15 @@ class QuarterCarParams:
     def max_stable_dt(self) -> float:
         """Largest stable RK4 step [s] for this design (see :func:`max_stable_dt`)."""
         return max_stable_dt(self)
+
+    def certainly_stable(self, dt: float) -> bool:
+        """True when a cheap bound (:mod:`lumped.models.stability`) proves that RK4 at step ``dt`` [s] is
+        within :attr:`max_stable_dt`; False says nothing (the exact check decides).
+
+        ``dt``: the integration step [s].
+        """
+        parts = _stability_parts(self.sprung_mass, self.unsprung_mass, self.tyre_stiffness, self.tyre_damping)
+        return stability.certainly_stable(dt, self.leg, parts)
 
     def packed(self) -> tuple[np.ndarray, np.ndarray]:
         qp = np.array([self.sprung_mass, self.unsprung_mass, self.tyre_stiffness, self.tyre_damping,
@@ -181,6 +190,12 @@ def max_stable_dt(p: QuarterCarParams) -> float:
     return RK4_STABILITY_LIMIT / float(np.max(np.abs(np.linalg.eigvals(A))))
 
 
+@lru_cache(maxsize=64)
+def _stability_parts(ms: float, mu: float, kt: float, ct: float):
+    """:func:`stability.affine_parts` of the linearised quarter car's A in the leg's two rates."""
+    return stability.affine_parts(lambda k, c: _matrices(ms, mu, k, c, kt, ct)[0])
+
+
 # ------------------------------------------------------------------------------------------------------
 # Simulation
 
@@ -241,7 +256,7 @@ def _linear_response(p: QuarterCarParams, road: TrackInput) -> TimeResponse | No
 
 
 def _run_rk4(p: QuarterCarParams, road: TrackInput, x0) -> TimeResponse:
-    check_dt(road.dt, p.max_stable_dt, "quarter car")
+    check_step(p, road.dt, "quarter car")
     leg, qp = p.packed()
     out = np.empty((8, road.n_steps + 1))
     bad = kernels.quarter_car_rk4(leg, qp, road.dt, road.z, road.zd, np.asarray(x0, dtype=float), out)

@@ -344,6 +344,7 @@ class Problem:
             self.inputs = tuple(inputs.from_road(self.road, c.speed, c.duration, c.dt, side, envelope_length=env)
                                 for side in ("left", "right"))
             self.axle = "rear"
+        self._sprung_cache: dict = {}
         leg = self.base.leg
         self.travel_limits = (leg.rebound_stop.clearance, leg.bump_stop.clearance)
         self.reference = None
@@ -362,9 +363,36 @@ class Problem:
 
     def params(self, x, design: Design | None = None):
         """Model parameters of design vector ``x`` of ``design`` (default: this case's). The elements a
-        design does not vary keep their base curves."""
+        design does not vary keep their base curves.
+
+        The spring side of a design (the scaled spring, its design deflection for the ride height and the
+        static travel, two root solves) depends on the spring's scale factors alone, and designs of a grid or
+        an optimiser's finite differences share them: it is kept per spring scale (:meth:`_sprung`), so the
+        result is the same object a fresh solve gives, bit for bit.
+
+        ``x``: the design vector (its scale factors [-]); ``design``: the design it belongs to.
+        """
         s = (design or self.case.design).scales(x)
-        return self.base.with_scales(spring=s.get("spring"), damper=s.get("damper"), ride_height=self.case.ride_height)
+        spring, damper = s.get("spring"), s.get("damper")
+        if spring is None:
+            return self.base.with_scales(damper=damper, ride_height=self.case.ride_height)
+        sprung = self._sprung(spring)
+        p = sprung.with_scales(damper=damper, ride_height=self.case.ride_height)
+        # the static travel (spring and stops carrying the static load) does not depend on the damper
+        p.__dict__["static_travel"] = sprung.static_travel
+        return p
+
+    def _sprung(self, spring: tuple[float, float]):
+        """The base model with only its spring scaled by the (compression, extension) factors ``spring`` [-],
+        its static travel solved; kept for the last few hundred spring scales."""
+        cache = self._sprung_cache
+        p = cache.get(spring)
+        if p is None:
+            if len(cache) >= 256:
+                cache.clear()
+            p = cache[spring] = self.base.with_scales(spring=spring, ride_height=self.case.ride_height)
+            p.static_travel  # noqa: B018 (solved once here, shared by every design with this spring)
+        return p
 
     def simulate_params(self, p):
         """Response of the case's model with parameters ``p`` on the case's road."""

@@ -633,7 +633,9 @@ class SuspensionLeg:
     @property
     def design_load(self) -> float:
         """Force [N] of the base (unscaled) spring at the base design deflection: the design static load."""
-        return self.spring.with_scale(1.0).force(self.base_design_deflection)
+        # the unscaled law itself: the same number as spring.with_scale(1.0).force (a factor 1.0 is exact),
+        # without building (and validating) a copy of the spring for every design
+        return self.spring._base(self.base_design_deflection)
 
     @property
     def is_linear(self) -> bool:
