@@ -15,6 +15,12 @@ It also measures the CPU time per design of lumped_speed.py's sims+metrics and o
 turns in this process (their ratio is the one-core part of the target, least disturbed by other load), and
 runs the sweep's work in 1 and 2 plain processes at once (no Dask), the machine's own scaling.
 
+The cluster's rate is given by three clocks: the sweep proper (the first task's start to the last task's end
+in the workers), the engine's map (from sending the tasks to the last result gathered) and from the engine's
+start on (the cluster, the workers' warm-up from the kernel cache, the probe that sizes the tasks). The target
+is judged on the sweep proper, because the one-core rates it is compared with leave their own compilation
+and set-up out too; the start is a fixed cost of a few seconds per sweep, whatever its size.
+
 Target (issue 21): the cluster's designs/s >= 0.9 x workers x lumped_speed.py's one-core sims+metrics rate;
 the scheduling overhead per task (the gap between one task's end and the next task's start on the same
 worker) < 5 % of the task time. The machine is shared: the load average is printed before and after.
@@ -152,16 +158,21 @@ def main():
     with tempfile.TemporaryDirectory() as tmp:
         for workers in (1, 2):
             doc = run_sweep(cfg, Path(tmp) / f"w{workers}", workers=workers)
-            rate = doc["rate_designs_per_s"]
             s = doc["scheduling"]
-            rows.append((workers, rate, doc["batch_size"], doc["batches"], doc["timings_s"]["engine_start"],
-                         s["mean_task_s"], s["mean_gap_s"], s["gap_fraction"]))
-    print(f"\nsweep of {cfg.n_designs} designs (20 s road at 1 kHz), local Dask cluster")
+            rows.append((workers, doc["rate_designs_per_s"], doc["rate_map_designs_per_s"],
+                         doc["rate_with_engine_start_designs_per_s"], doc["batch_size"], doc["batches"],
+                         doc["timings_s"]["engine_start"], s["mean_task_s"], s["mean_gap_s"], s["gap_fraction"]))
+            print(f"  {workers} workers done; load average {os.getloadavg()}")
+    print(f"\nsweep of {cfg.n_designs} designs (20 s road at 1 kHz), local Dask cluster; designs/s of the sweep proper "
+          "(first task start to last task end: the target's figure), over the engine's map (sending the tasks, "
+          "gathering the results) and from the engine's start on")
     print(f"{'workers':>7s} {'designs/s':>10s} {'vs w x lumped_speed sim+metrics':>32s} {'vs w x own one-core':>20s} "
-          f"{'batch':>6s} {'tasks':>6s} {'start [s]':>9s} {'task [s]':>9s} {'gap [ms]':>9s} {'gap/task':>9s}")
-    for w, rate, bs, nb, start, task, gap, frac in rows:
-        print(f"{w:7d} {rate:10.0f} {rate / (w * rates['sim_metrics']):32.2f} {rate / (w * own):20.2f} {bs:6d} {nb:6d} "
-              f"{start:9.1f} {task:9.2f} {1e3 * gap:9.1f} {100 * frac:8.2f} %")
+          f"{'map':>6s} {'w/ start':>8s} {'(ratio)':>7s} {'batch':>6s} {'tasks':>6s} {'start [s]':>9s} "
+          f"{'task [s]':>9s} {'gap [ms]':>9s} {'gap/task':>9s}")
+    for w, rate, rmap, rstart, bs, nb, start, task, gap, frac in rows:
+        print(f"{w:7d} {rate:10.0f} {rate / (w * rates['sim_metrics']):32.2f} {rate / (w * own):20.2f} {rmap:6.0f} "
+              f"{rstart:8.0f} {rstart / (w * rates['sim_metrics']):7.2f} {bs:6d} {nb:6d} {start:9.1f} {task:9.2f} "
+              f"{1e3 * gap:9.1f} {100 * frac:8.2f} %")
     print(f"\nlumped_speed.py's sims/s (simulation alone): {rates['sim']:.0f}; the cluster with {rows[-1][0]} workers "
           f"reaches {rows[-1][1] / (rows[-1][0] * rates['sim']):.2f} x workers x that (the sweep also computes every "
           "objective term and the full ride metrics per design)")

@@ -36,7 +36,7 @@ def run_sweep_command(args) -> int:
                         progress=progress, notify=lambda msg: display.console.print(f"suspopt: {msg}", markup=False))
         progress.bar.done(f"{doc['batches_run']} batches run, {doc['batches_reused']} reused")
     rate = doc["rate_designs_per_s"]
-    print(f"{doc['points']} points in {doc['batches']} batches of {doc['batch_size']} designs on {doc['engine']}"
+    print(f"{doc['points']} points in {doc['batches']} batches of up to {doc['batch_size']} designs on {doc['engine']}"
           + (f": {rate:.0f} designs/s" if rate else ""))
     if doc["failed"]:
         for b, msg in doc["failed"].items():

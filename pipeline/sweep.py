@@ -311,7 +311,8 @@ def _context(key: str, spec: dict) -> dict:
         octx.previous = _reference_metrics(problem.simulate(spec["previous"]["x"], prev_design), case)
     objective = Objective(case.terms, normalise=case.normalise)
     objective.calibrate(problem.simulate(np.asarray(spec["start"]), case.design), octx)
-    ctx = {"problem": problem, "objective": objective, "octx": octx, "design": spec["design"], "case": case}
+    ctx = {"problem": problem, "objective": objective, "octx": octx, "design": spec["design"], "case": case,
+           "buffer": {}}
     if len(_CONTEXTS) > 16:
         _CONTEXTS.clear()
     _CONTEXTS[key] = ctx
@@ -339,7 +340,9 @@ def sweep_batch(payload: dict, shared: dict | None = None) -> dict:
     for c0 in range(0, n, CHUNK):
         chunk = xs[c0:c0 + CHUNK]
         try:
-            responses = simulate_batch([problem.params(x, design) for x in chunk], *problem.inputs)
+            # the chunk's responses are views into the context's buffer: only their metrics leave the chunk
+            responses = simulate_batch([problem.params(x, design) for x in chunk], *problem.inputs,
+                                       buffer=ctx["buffer"])
         except SimulationError as e:  # e.g. a step the design cannot take
             responses = [e] * len(chunk)
         ran = [r for r in responses if not isinstance(r, SimulationError)]
@@ -415,25 +418,50 @@ def _specs(cfg: SweepConfig) -> tuple[list[dict], dict | None, np.ndarray]:
     return specs, previous, start
 
 
-def _auto_batch(cfg: SweepConfig, spec: dict, xs: np.ndarray) -> int:
-    """Designs per task for about ``engine.task_seconds`` of work, timed on a few designs here."""
+def _probe_seconds(spec: dict, xs: np.ndarray) -> float:
+    """CPU time [s] per design of :func:`sweep_batch`, timed on a few designs here on one thread (CPU time,
+    so that the workers starting meanwhile on the same cores do not inflate it)."""
     from pipeline.engine import one_thread
 
     probe = xs[:8]
     with one_thread():  # as a worker runs it
         sweep_batch({"key": "probe", "spec": spec, "x": probe})  # builds the context, compiles
-        t0 = time.perf_counter()
+        t0 = time.process_time()
         sweep_batch({"key": "probe", "spec": spec, "x": probe})
-        per_design = (time.perf_counter() - t0) / len(probe)
+        per_design = (time.process_time() - t0) / len(probe)
     _CONTEXTS.pop("probe", None)
-    return int(min(len(xs), max(1, round(cfg.engine.task_seconds / max(per_design, 1e-6)))))
+    return per_design
 
 
-def _batches(cfg: SweepConfig, batch_size: int) -> list[tuple[int, int, int]]:
-    """(operating point, first design, end design) of every batch, in order."""
+def batches_per_point(n_designs: int, n_points: int, workers: int, batch_size: int = 0,
+                      seconds_per_design: float = 0.0, task_seconds: float = 1.0) -> int:
+    """How many batches (tasks) each operating point's designs are cut into.
+
+    With ``batch_size`` it is the fewest batches of at most that many designs. Otherwise the tasks take about
+    ``task_seconds`` each, and their number over all operating points is a multiple of the workers, so that
+    the last round of tasks keeps every worker busy (with 21 tasks of a second on two workers, one worker
+    idled through the last; a sweep's outcome does not depend on its batches).
+
+    ``n_designs``: designs per operating point; ``n_points``: operating points; ``workers``: worker processes
+    the tasks run on; ``batch_size``: designs per task asked for (0: from the time); ``seconds_per_design``:
+    the work of one design [s]; ``task_seconds``: the work per task aimed at [s].
+    """
+    if batch_size:
+        return max(1, -(-n_designs // batch_size))
+    total = n_designs * n_points * seconds_per_design
+    k = max(1, -(-round(total / task_seconds) // n_points))  # per point, for tasks of about task_seconds
+    workers = max(1, workers)
+    while (k * n_points) % workers and k < n_designs:
+        k += 1
+    return min(k, n_designs)
+
+
+def _batches(cfg: SweepConfig, per_point: int) -> list[tuple[int, int, int]]:
+    """(operating point, first design, end design) of every batch, in order: each point's designs cut into
+    ``per_point`` batches whose sizes differ by one at most."""
     nd = cfg.n_designs
-    return [(o, b0, min(nd, b0 + batch_size)) for o in range(len(cfg.operating_points))
-            for b0 in range(0, nd, batch_size)]
+    edges = [(i * nd) // per_point for i in range(per_point + 1)]
+    return [(o, edges[i], edges[i + 1]) for o in range(len(cfg.operating_points)) for i in range(per_point)]
 
 
 def _part_name(b: int) -> str:
@@ -501,59 +529,72 @@ def run_sweep(cfg: SweepConfig, out_dir: str | Path, *, resume: bool = False, sc
                          [dataclasses.asdict(o) for o in cfg.operating_points],
                          _vehicle_digest(load_vehicle(vehicle_file or None)), source_digest())
         manifest = _previous_manifest(out, lock, resume, inputs, notify)
-        xs = cfg.designs()
-        specs, previous, start = _specs(cfg)
-        batch_size = (manifest or {}).get("batch_size") or cfg.engine.batch_size or _auto_batch(cfg, specs[0], xs)
-        batches = _batches(cfg, batch_size)
-        done = {}
-        for b, entry in ((manifest or {}).get("parts") or {}).items():
-            p = out / _part_name(int(b))
-            if entry.get("status") == "complete" and p.is_file() and file_digest(p) == entry["sha256"]:
-                done[int(b)] = entry
-        pending = [b for b in range(len(batches)) if b not in done]
-        if done:
-            notify(f"{out}: reusing {len(done)} finished batches of {len(batches)}; running {len(pending)}")
-        (out / "parts").mkdir(exist_ok=True)
-        prov = provenance()
-        manifest = {"schema": "suspopt.sweep-manifest/1", "status": "running", "inputs": inputs,
-                    "batch_size": batch_size, "batches": len(batches), "points": cfg.n_points,
-                    "designs": cfg.n_designs, "operating_points": [dataclasses.asdict(o) for o in cfg.operating_points],
-                    "variables": list(cfg.design.names), "parts": {str(b): e for b, e in sorted(done.items())},
-                    "failed": {}, "software_version": prov["software_version"], "git_commit": prov["git_commit"],
-                    "engine": None, "workers": []}
-        write_json(out / "manifest.json", manifest)
         engine_cfg = cfg.engine
         engine = Engine(scheduler=scheduler if scheduler is not None else engine_cfg.scheduler or None,
                         workers=workers if workers is not None else engine_cfg.workers, warm="pipeline.sweep:warm")
         t_engine = time.perf_counter()
-
-        def record(k: int, res) -> None:
-            b = pending[k]
-            if isinstance(res, TaskFailure):
-                manifest["failed"][str(b)] = str(res)
-            else:
-                rel = _part_name(b)
-                _write_parquet(out / rel, _table(cfg, batches[b], res, xs))
-                manifest["parts"][str(b)] = {"status": "complete", "rows": batches[b][2] - batches[b][1],
-                                             "sha256": file_digest(out / rel)}
-            write_json(out / "manifest.json", manifest)
-
-        payloads = [{"key": f"{inputs}:{batches[b][0]}", "op": batches[b][0], "x": xs[batches[b][1]:batches[b][2]]}
-                    for b in pending]
-        units = [batches[b][2] - batches[b][1] for b in pending]
+        engine.start_in_background()  # the cluster and its workers' warm-up while this process prepares
+        running = None  # this sweep's manifest, once written
         try:
-            with engine:
-                manifest["engine"] = engine.describe()
-                manifest["workers"] = engine.worker_pids()
+            xs = cfg.designs()
+            specs, previous, start = _specs(cfg)
+            per_point = (manifest or {}).get("batches_per_point")
+            if not per_point:
+                seconds = 0.0 if engine_cfg.batch_size else _probe_seconds(specs[0], xs)
+                engine.wait_started()
+                per_point = batches_per_point(cfg.n_designs, len(cfg.operating_points), engine.n_workers,
+                                              engine_cfg.batch_size, seconds, engine_cfg.task_seconds)
+            engine.wait_started()
+            t_ready = time.perf_counter()
+            batches = _batches(cfg, per_point)
+            batch_size = max(b1 - b0 for _, b0, b1 in batches)
+            done = {}
+            for b, entry in ((manifest or {}).get("parts") or {}).items():
+                p = out / _part_name(int(b))
+                if entry.get("status") == "complete" and p.is_file() and file_digest(p) == entry["sha256"]:
+                    done[int(b)] = entry
+            pending = [b for b in range(len(batches)) if b not in done]
+            if done:
+                notify(f"{out}: reusing {len(done)} finished batches of {len(batches)}; running {len(pending)}")
+            (out / "parts").mkdir(exist_ok=True)
+            prov = provenance()
+            manifest = {"schema": "suspopt.sweep-manifest/1", "status": "running", "inputs": inputs,
+                        "batches_per_point": per_point, "batch_size": batch_size, "batches": len(batches),
+                        "points": cfg.n_points, "designs": cfg.n_designs,
+                        "operating_points": [dataclasses.asdict(o) for o in cfg.operating_points],
+                        "variables": list(cfg.design.names), "parts": {str(b): e for b, e in sorted(done.items())},
+                        "failed": {}, "software_version": prov["software_version"], "git_commit": prov["git_commit"],
+                        "engine": engine.describe(), "workers": engine.worker_pids()}
+            write_json(out / "manifest.json", manifest)
+            running = manifest
+
+            def record(k: int, res) -> None:
+                b = pending[k]
+                if isinstance(res, TaskFailure):
+                    manifest["failed"][str(b)] = str(res)
+                else:
+                    rel = _part_name(b)
+                    _write_parquet(out / rel, _table(cfg, batches[b], res, xs))
+                    manifest["parts"][str(b)] = {"status": "complete", "rows": batches[b][2] - batches[b][1],
+                                                 "sha256": file_digest(out / rel)}
                 write_json(out / "manifest.json", manifest)
-                t_run = time.perf_counter()
+
+            payloads = [{"key": f"{inputs}:{batches[b][0]}", "op": batches[b][0],
+                         "x": xs[batches[b][1]:batches[b][2]]} for b in pending]
+            units = [batches[b][2] - batches[b][1] for b in pending]
+            n_workers = engine.n_workers if not engine.serial else 0
+            t_run = time.perf_counter()
+            with engine:
                 engine.map(sweep_batch, payloads, on_result=record, progress=progress, units=units,
                            shared={"specs": specs})
-                t_end = time.perf_counter()
+            t_end = time.perf_counter()
         except KeyboardInterrupt:
-            manifest["status"] = "interrupted"
-            write_json(out / "manifest.json", manifest)
+            if running is not None:
+                running["status"] = "interrupted"
+                write_json(out / "manifest.json", running)
             raise
+        finally:
+            engine.close()
         status = "failed" if manifest["failed"] else "complete"
         files = {}
         if status == "complete":
@@ -570,23 +611,39 @@ def run_sweep(cfg: SweepConfig, out_dir: str | Path, *, resume: bool = False, sc
         manifest["status"] = status
         write_json(out / "manifest.json", manifest)
         n_run = sum(units)
+        ran = engine.timings
+        timings = {"total": time.perf_counter() - t_start, "engine_start": t_ready - t_engine,
+                   "designs": t_end - t_run, "with_engine_start": t_end - t_engine,
+                   "tasks": max(t.end for t in ran) - min(t.start for t in ran) if ran else 0.0}
         summary = {"schema": "suspopt.sweep-summary/1", "status": status, "source": cfg.source,
                    "config": jsonable(cfg.raw), "case": cfg.case.name, "model": cfg.case.model,
                    "variables": list(cfg.design.names), "sampling": cfg.sampling, "designs": cfg.n_designs,
                    "operating_points": [dataclasses.asdict(o) for o in cfg.operating_points],
                    "points": cfg.n_points, "batch_size": batch_size, "batches": len(batches),
                    "batches_reused": len(done), "batches_run": len(pending), "failed": manifest["failed"],
-                   "engine": manifest["engine"], "workers": engine.n_workers if not engine.serial else 0,
-                   "timings_s": {"total": time.perf_counter() - t_start, "engine_start": t_run - t_engine,
-                                 "designs": t_end - t_run},
-                   "rate_designs_per_s": n_run / (t_end - t_run) if n_run and t_end > t_run else None,
-                   "scheduling": engine.overhead(), "start_design": start.tolist(),
+                   "engine": manifest["engine"], "workers": n_workers,
+                   "timings_s": timings, **_rates(n_run, timings), "scheduling": engine.overhead(),
+                   "start_design": start.tolist(),
                    "files": files, "software_version": prov["software_version"], "git_commit": prov["git_commit"],
                    "git_dirty": prov["git_dirty"], "units": UNITS}
         write_json(out / "summary.json", summary)
         return summary
     finally:
         lock.release()
+
+
+def _rates(n: int, timings: dict) -> dict:
+    """Designs per second of a sweep that ran ``n`` designs, by three clocks (``timings`` [s], see
+    :func:`run_sweep`): from the first task's start to the last task's end in the workers (the sweep proper,
+    what the throughput target is judged on: the one-core rates it is compared with leave their own
+    compilation and set-up out), over the engine's map (sending the tasks and gathering the results), and
+    from the engine's start on (the cluster, the workers' warm-up and this process's preparation, partly at
+    the same time)."""
+    def rate(seconds):
+        return n / seconds if n and seconds > 0 else None
+
+    return {"rate_designs_per_s": rate(timings["tasks"]), "rate_map_designs_per_s": rate(timings["designs"]),
+            "rate_with_engine_start_designs_per_s": rate(timings["with_engine_start"])}
 
 
 def _join_parts(out: Path, n_batches: int) -> None:

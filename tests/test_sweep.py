@@ -221,3 +221,24 @@ def test_the_load_state_axis_runs_the_van_in_each_state(tmp_path):
     assert len(empty) == len(laden) == 4
     assert all(abs(e / f - 1.0) > 0.01 for e, f in zip(empty, laden))  # a heavier body rides differently
     assert laden == g["a_w"]
+
+
+def test_tasks_come_in_whole_rounds_of_the_workers():
+    """Auto-sized tasks: about task_seconds each, and a count that is a multiple of the workers (the last round
+    keeps every worker busy); each point's designs are cut into batches whose sizes differ by one at most; a
+    batch_size asked for is a ceiling."""
+    from pipeline.sweep import _batches, batches_per_point
+
+    # 10^4 designs of 2.1 ms: 21 tasks of a second; on 2 workers 22, on 3 workers 21, on 4 workers 24
+    assert [batches_per_point(10_000, 1, w, 0, 2.1e-3, 1.0) for w in (1, 2, 3, 4)] == [21, 22, 21, 24]
+    assert batches_per_point(1000, 3, 2, 0, 2e-3, 1.0) == 2  # 3 points x 2 = 6 tasks of 0.67 s
+    assert batches_per_point(3, 1, 4, 0, 1.0, 1.0) == 3  # never more batches than designs
+    assert batches_per_point(10, 1, 2, 0, 1e-6, 1.0) == 2  # a short sweep still uses both workers
+    assert batches_per_point(64, 2, 2, 4) == 16  # batch_size: the fewest batches of at most that many
+    cfg = sweep_from_dict({"schema": "suspopt.sweep/1", "case": "qc_nonlinear_damper",
+                           "design": {"grid_points": 10}, "operating_points": {"speeds_kmh": [40.0, 60.0]}}, "t")
+    b = _batches(cfg, 7)
+    sizes = [b1 - b0 for _, b0, b1 in b]
+    assert len(b) == 14 and max(sizes) - min(sizes) <= 1 and sum(sizes) == 200
+    assert [o for o, _, _ in b] == [0] * 7 + [1] * 7 and b[0][1] == 0 and b[6][2] == 100
+    assert all(b[i][2] == b[i + 1][1] for i in range(6))

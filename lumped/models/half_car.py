@@ -406,11 +406,12 @@ def simulate_rk4(p: HalfCarParams, left: TrackInput, right: TrackInput) -> TimeR
 
 
 def simulate_batch(designs: list[HalfCarParams], left: TrackInput,
-                   right: TrackInput) -> list[TimeResponse | SimulationError]:
+                   right: TrackInput, buffer: dict | None = None) -> list[TimeResponse | SimulationError]:
     """Simulate many designs on one road pair; nonlinear ones in parallel (numba prange).
 
     ``left``, ``right``: road inputs under the left and right wheels (same step and length), shared by all
-    ``designs``.
+    ``designs``; ``buffer``: a dict kept between batches to reuse the output array in (the responses are then
+    valid until the next batch with it; see :func:`lumped.models.batch.simulate_designs`), or None.
     """
     _check_inputs(left, right)
 
@@ -420,7 +421,7 @@ def simulate_batch(designs: list[HalfCarParams], left: TrackInput,
 
     return simulate_designs(designs, lambda d: _linear_response(d, left, right), rk4_batch,
                             lambda d, out: _checked(d, _response(d, left, right, out)), 16, left.n_steps + 1,
-                            left.dt, "half car")
+                            left.dt, "half car", buffer)
 
 
 def simulate_reference(p: HalfCarParams, left: TrackInput, right: TrackInput, rtol: float = 1e-9,

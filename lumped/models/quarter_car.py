@@ -300,15 +300,21 @@ def simulate_rk4(p: QuarterCarParams, road: TrackInput) -> TimeResponse:
     return _run_rk4(p, road, np.zeros(4))
 
 
-def simulate_batch(designs: list[QuarterCarParams], road: TrackInput) -> list[TimeResponse | SimulationError]:
+def simulate_batch(designs: list[QuarterCarParams], road: TrackInput,
+                   buffer: dict | None = None) -> list[TimeResponse | SimulationError]:
     """Simulate many designs on one road, nonlinear ones in parallel (numba prange over the designs).
-    A diverged design gives a :class:`SimulationError` in its place rather than stopping the batch."""
+    A diverged design gives a :class:`SimulationError` in its place rather than stopping the batch.
+
+    ``designs``: the quarter-car parameters; ``road``: the road input under the wheel (its ``dt`` is the step);
+    ``buffer``: a dict kept between batches to reuse the output array in (the responses are then valid until
+    the next batch with it; see :func:`lumped.models.batch.simulate_designs`), or None.
+    """
     def rk4_batch(legs, params, outs, status):
         kernels.quarter_car_batch(legs, params, road.dt, road.z, road.zd, np.zeros(4), outs, status)
 
     return simulate_designs(designs, lambda d: _linear_response(d, road), rk4_batch,
                             lambda d, out: _checked(d, _response(d, road, out)), 8, road.n_steps + 1, road.dt,
-                            "quarter car")
+                            "quarter car", buffer)
 
 
 def simulate_reference(p: QuarterCarParams, road: TrackInput, rtol: float = 1e-9, atol: float = 1e-12,
