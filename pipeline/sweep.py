@@ -536,6 +536,8 @@ def run_sweep(cfg: SweepConfig, out_dir: str | Path, *, resume: bool = False, sc
         engine.start_in_background()  # the cluster and its workers' warm-up while this process prepares
         running = None  # this sweep's manifest, once written
         try:
+            if engine.scheduler:  # an unreachable cluster is an error at once, before any preparation
+                engine.wait_started()
             xs = cfg.designs()
             specs, previous, start = _specs(cfg)
             per_point = (manifest or {}).get("batches_per_point")

@@ -282,6 +282,21 @@ def _info(p: HalfCarParams) -> dict:
             "static_tyre_force": p.tyre_stiffness * p.static_tyre_deflection}
 
 
+def _travel(s0: float, zu: np.ndarray, ys: float, pu: np.ndarray, zs: np.ndarray, ps: np.ndarray,
+            side) -> np.ndarray:
+    """s0 + (zu +- ys pu) - (zs +- ys ps) [m], ``side`` np.add (left) or np.subtract (right), in two arrays
+    instead of five temporaries (the same operations in the same order).
+
+    ``s0``: static travel [m]; ``zu``, ``zs``: axle and body bounce [m]; ``ys``: spring half-track [m]; ``pu``,
+    ``ps``: axle and body roll [rad].
+    """
+    a = side(zu, np.multiply(ys, pu))
+    b = np.multiply(ys, ps)
+    b = side(zs, b, out=b)
+    np.add(a, s0, out=a)
+    return np.subtract(a, b, out=a)
+
+
 def _response(p: HalfCarParams, left: TrackInput, right: TrackInput, out: np.ndarray) -> TimeResponse:
     """out: (16, n+1) rows STATE, a_s, alpha_s, a_u, alpha_u, F_susp_L/R, F_tyre_L/R."""
     s0, ys = p.static_travel, p.spring_half_track
@@ -293,8 +308,8 @@ def _response(p: HalfCarParams, left: TrackInput, right: TrackInput, out: np.nda
                               "F_tyre_R")):
         sig[name] = out[8 + i]
     # derived signals on first access (an objective rarely needs them)
-    lazy = {"travel_L": lambda: s0 + (zu + ys * pu) - (zs + ys * ps),
-            "travel_R": lambda: s0 + (zu - ys * pu) - (zs - ys * ps),
+    lazy = {"travel_L": lambda: _travel(s0, zu, ys, pu, zs, ps, np.add),
+            "travel_R": lambda: _travel(s0, zu, ys, pu, zs, ps, np.subtract),
             "in_contact_L": lambda: (out[14] > 0.0).astype(float),
             "in_contact_R": lambda: (out[15] > 0.0).astype(float)}
     return TimeResponse(left.t, sig, UNITS, _info(p), lazy)

@@ -199,6 +199,13 @@ def _stability_parts(ms: float, mu: float, kt: float, ct: float):
 # ------------------------------------------------------------------------------------------------------
 # Simulation
 
+def _travel(s0: float, zu: np.ndarray, zs: np.ndarray) -> np.ndarray:
+    """s0 + zu - zs [m] in one new array (the same operations in the same order: a sweep computes it for every
+    design, and each temporary of 20 s at 1 kHz is a fresh 160 kB)."""
+    t = np.add(zu, s0)
+    return np.subtract(t, zs, out=t)
+
+
 def _response(p: QuarterCarParams, road: TrackInput, out: np.ndarray) -> TimeResponse:
     """out: (8, n+1) rows z_s, z_u, v_s, v_u, a_s, a_u, F_susp, F_tyre."""
     s0 = p.static_travel
@@ -206,7 +213,7 @@ def _response(p: QuarterCarParams, road: TrackInput, out: np.ndarray) -> TimeRes
     sig = {"z_r": road.z[::2], "zd_r": road.zd[::2], "z_s": zs, "z_u": zu, "v_s": vs, "v_u": vu,
            "a_s": a_s, "a_u": a_u, "F_susp": fs, "F_tyre": ft}
     # derived signals on first access (an objective rarely needs them)
-    lazy = {"travel": lambda: s0 + zu - zs, "travel_velocity": lambda: vu - vs,
+    lazy = {"travel": lambda: _travel(s0, zu, zs), "travel_velocity": lambda: vu - vs,
             "in_contact": lambda: (ft > 0.0).astype(float)}
     return TimeResponse(road.t, sig, UNITS, {"model": "quarter_car", "static_travel": s0,
                                              "static_tyre_force": p.tyre_stiffness * p.static_tyre_deflection},
