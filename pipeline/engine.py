@@ -430,8 +430,11 @@ class Batch:
             client = self.engine.client
             shared = self.shared
             tag = f"{os.getpid()}-{id(self)}-{time.time_ns()}"
-            if shared is not None:  # one copy on the cluster, fetched once by each worker
-                [shared] = client.scatter([shared], hash=False)  # (a dict alone would scatter per key)
+            if shared is not None:
+                # a copy on every worker: with one copy on one worker the scheduler placed the first tasks there
+                # (data locality) and the others idled until they stole one (about 1 s at a sweep's start on
+                # two workers, measured); a dict alone would be scattered per key
+                [shared] = client.scatter([shared], hash=False, broadcast=True)
             # keys carry the index, so a result is placed by its key whatever order the tasks finish in
             self.futures = [client.submit(_run_task, self.fn, p, i, shared, key=f"suspopt-task-{i}-{tag}",
                                           pure=False) for i, p in enumerate(self.payloads)]
