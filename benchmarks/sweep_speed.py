@@ -161,18 +161,24 @@ def main():
             s = doc["scheduling"]
             rows.append((workers, doc["rate_designs_per_s"], doc["rate_map_designs_per_s"],
                          doc["rate_with_engine_start_designs_per_s"], doc["batch_size"], doc["batches"],
-                         doc["timings_s"]["engine_start"], s["mean_task_s"], s["mean_gap_s"], s["gap_fraction"]))
+                         doc["timings_s"]["engine_start"], s["mean_task_s"], s["mean_gap_s"], s["gap_fraction"],
+                         s["cpu_s"] / doc["points"], s["cpu_fraction"]))
             print(f"  {workers} workers done; load average {os.getloadavg()}")
     print(f"\nsweep of {cfg.n_designs} designs (20 s road at 1 kHz), local Dask cluster; designs/s of the sweep proper "
           "(first task start to last task end: the target's figure), over the engine's map (sending the tasks, "
           "gathering the results) and from the engine's start on")
     print(f"{'workers':>7s} {'designs/s':>10s} {'vs w x lumped_speed sim+metrics':>32s} {'vs w x own one-core':>20s} "
           f"{'map':>6s} {'w/ start':>8s} {'(ratio)':>7s} {'batch':>6s} {'tasks':>6s} {'start [s]':>9s} "
-          f"{'task [s]':>9s} {'gap [ms]':>9s} {'gap/task':>9s}")
-    for w, rate, rmap, rstart, bs, nb, start, task, gap, frac in rows:
+          f"{'task [s]':>9s} {'gap [ms]':>9s} {'gap/task':>9s} {'CPU/design':>10s} {'CPU/wall':>8s}")
+    for w, rate, rmap, rstart, bs, nb, start, task, gap, frac, cpu, share in rows:
         print(f"{w:7d} {rate:10.0f} {rate / (w * rates['sim_metrics']):32.2f} {rate / (w * own):20.2f} {rmap:6.0f} "
               f"{rstart:8.0f} {rstart / (w * rates['sim_metrics']):7.2f} {bs:6d} {nb:6d} {start:9.1f} {task:9.2f} "
-              f"{1e3 * gap:9.1f} {100 * frac:8.2f} %")
+              f"{1e3 * gap:9.1f} {100 * frac:8.2f} % {1e3 * cpu:7.2f} ms {share:8.2f}")
+    lumped_cpu = min(a for a, _ in turns)
+    print("CPU/design: the workers' CPU time per design (against lumped_speed.py's sims+metrics CPU time per design "
+          f"in turns above, best {1e3 * lumped_cpu:.2f} ms: " + ", ".join(
+              f"{r[0]} workers {lumped_cpu / r[10]:.2f}" for r in rows) + "); CPU/wall: the share of the tasks' "
+          "wall time their workers had a core (below 1 when other processes share the cores)")
     print(f"\nlumped_speed.py's sims/s (simulation alone): {rates['sim']:.0f}; the cluster with {rows[-1][0]} workers "
           f"reaches {rows[-1][1] / (rows[-1][0] * rates['sim']):.2f} x workers x that (the sweep also computes every "
           "objective term and the full ride metrics per design)")

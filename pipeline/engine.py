@@ -75,7 +75,8 @@ class TaskFailure:
 @dataclass(frozen=True)
 class TaskTiming:
     """Where and when one task ran: the worker process id and host, and its start and end in the worker
-    (wall clock, time.time() [s]), and when the engine received its result [s]."""
+    (wall clock, time.time() [s]), when the engine received its result [s], and the CPU time its worker
+    process spent on it [s] (below the wall time when other processes share the cores)."""
 
     index: int
     host: str
@@ -83,6 +84,7 @@ class TaskTiming:
     start: float
     end: float
     received: float
+    cpu: float = 0.0
 
     @property
     def duration(self) -> float:
@@ -193,12 +195,14 @@ def _run_task(fn: Callable, payload, index: int, shared=None) -> dict:
     import socket
 
     start = time.time()
+    cpu = time.process_time()
     try:
         with one_thread():
             out = {"ok": True, "result": fn(payload) if shared is None else fn(payload, shared)}
     except SuspoptError as e:
         out = {"ok": False, "error": type(e).__name__, "message": str(e)}
-    out.update(index=index, host=socket.gethostname(), pid=os.getpid(), start=start, end=time.time())
+    out.update(index=index, host=socket.gethostname(), pid=os.getpid(), start=start, end=time.time(),
+               cpu=time.process_time() - cpu)
     return out
 
 
@@ -395,7 +399,8 @@ class Engine:
 
     def overhead(self) -> dict:
         """Scheduling overhead of the tasks run so far, per worker process: the gaps between one task's end
-        and the next task's start on the same worker, against the task times [s]."""
+        and the next task's start on the same worker, against the task times [s]; and the CPU time the
+        workers spent on the tasks [s], in all and as a share of the tasks' wall time (1 on idle cores)."""
         by_worker: dict[tuple, list[TaskTiming]] = {}
         for t in self.timings:
             by_worker.setdefault((t.host, t.pid), []).append(t)
@@ -405,8 +410,11 @@ class Engine:
             gaps += [max(0.0, b.start - a.end) for a, b in zip(ts, ts[1:])]
         mean_task = sum(durations) / len(durations) if durations else 0.0
         mean_gap = sum(gaps) / len(gaps) if gaps else 0.0
+        busy = sum(durations)
         return {"tasks": len(durations), "workers_used": len(by_worker), "mean_task_s": mean_task,
-                "mean_gap_s": mean_gap, "gap_fraction": mean_gap / mean_task if mean_task > 0 else 0.0}
+                "mean_gap_s": mean_gap, "gap_fraction": mean_gap / mean_task if mean_task > 0 else 0.0,
+                "cpu_s": sum(t.cpu for t in self.timings),
+                "cpu_fraction": sum(t.cpu for t in self.timings) / busy if busy > 0 else 0.0}
 
 
 class Batch:
@@ -464,7 +472,8 @@ class Batch:
         def take(raw: dict, received: float):
             nonlocal done
             i = raw["index"]
-            engine.timings.append(TaskTiming(i, raw["host"], raw["pid"], raw["start"], raw["end"], received))
+            engine.timings.append(TaskTiming(i, raw["host"], raw["pid"], raw["start"], raw["end"], received,
+                                             raw.get("cpu", 0.0)))
             res = raw["result"] if raw["ok"] else TaskFailure(i, raw["error"], raw["message"])
             results[i] = res
             done += units[i]
