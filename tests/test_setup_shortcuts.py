@@ -70,6 +70,14 @@ def test_the_shared_spring_side_is_what_a_fresh_solve_gives(case_name):
         assert p.leg.design_deflection == ref.leg.design_deflection
         for a, b in zip(p.packed(), ref.packed()):
             assert np.array_equal(a, b)
+    # a design that varies the damper alone keeps the base spring and its static travel
+    from lumped.study.design import Design, DesignVariable
+
+    damper_only = Design((DesignVariable("damper", 0.4, 2.5),), spring=case.spring, damper=case.damper,
+                         ride_height=case.ride_height)
+    p = problem.params(np.array([1.7]), damper_only)
+    ref = problem.base.with_scales(damper=(1.7, 1.7), ride_height=case.ride_height)
+    assert p == ref and p.static_travel == ref.static_travel
 
 
 def test_sweep_columns_are_bit_identical_to_the_full_set_up(monkeypatch):

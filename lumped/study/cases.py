@@ -374,9 +374,7 @@ class Problem:
         """
         s = (design or self.case.design).scales(x)
         spring, damper = s.get("spring"), s.get("damper")
-        if spring is None:
-            return self.base.with_scales(damper=damper, ride_height=self.case.ride_height)
-        sprung = self._sprung(spring)
+        sprung = self.base if spring is None else self._sprung(spring)
         p = sprung.with_scales(damper=damper, ride_height=self.case.ride_height)
         # the static travel (spring and stops carrying the static load) does not depend on the damper
         p.__dict__["static_travel"] = sprung.static_travel
