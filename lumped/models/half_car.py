@@ -33,10 +33,10 @@ import numpy as np
 
 from lumped.errors import SimulationError, check_parameters
 from lumped.excitation.inputs import TrackInput
-from lumped.models import guards, kernels
-from lumped.models.batch import simulate_designs
+from lumped.models import guards, kernels, stability
+from lumped.models.batch import check_step, simulate_designs
 from lumped.models.response import TimeResponse
-from lumped.models.statespace import RK4_STABILITY_LIMIT, StateSpace, check_dt, integrate_linear, output_rows
+from lumped.models.statespace import RK4_STABILITY_LIMIT, StateSpace, integrate_linear, output_rows
 from lumped.vehicle.characteristics import AntiRollBar, SuspensionLeg
 from lumped.vehicle.description import GRAVITY, Vehicle
 
@@ -130,6 +130,20 @@ class HalfCarParams:
         A, _ = _matrices(self, k, c)
         return RK4_STABILITY_LIMIT / float(np.max(np.abs(np.linalg.eigvals(A))))
 
+    def certainly_stable(self, dt: float) -> bool:
+        """True when a cheap bound (:mod:`lumped.models.stability`) proves that RK4 at step ``dt`` [s] is
+        within :attr:`max_stable_dt`; False says nothing (the exact check decides).
+
+        ``dt``: the integration step [s].
+        """
+        key = (self.sprung_mass, self.roll_inertia, self.axle_mass, self.axle_roll_inertia, self.tyre_stiffness,
+               self.tyre_damping, self.spring_half_track, self.damper_half_track, self.tyre_half_track,
+               self.arb_rate)
+        parts = _STABILITY_PARTS.get(key)
+        if parts is None:
+            parts = _STABILITY_PARTS[key] = stability.affine_parts(lambda k, c: _matrices(self, k, c)[0])
+        return stability.certainly_stable(dt, self.leg, parts)
+
     def packed(self) -> tuple[np.ndarray, np.ndarray]:
         hp = np.array([self.sprung_mass, self.roll_inertia, self.axle_mass, self.axle_roll_inertia,
                        self.tyre_stiffness, self.tyre_damping, 1.0 if self.tyre_liftoff else 0.0,
@@ -188,6 +202,9 @@ def rhs(t: float, x, u, p: HalfCarParams) -> np.ndarray:
     tm = yt * (tL - tR)
     return np.array([x[4], x[5], x[6], x[7], fz / p.sprung_mass, mz / p.roll_inertia,
                      (tz - fz) / p.axle_mass, (tm - mz) / p.axle_roll_inertia])
+
+
+_STABILITY_PARTS: dict[tuple, tuple] = {}  # HalfCarParams.certainly_stable: per set of the model's other parameters
 
 
 def _matrices(p: HalfCarParams, k: float, c: float):
@@ -265,6 +282,21 @@ def _info(p: HalfCarParams) -> dict:
             "static_tyre_force": p.tyre_stiffness * p.static_tyre_deflection}
 
 
+def _travel(s0: float, zu: np.ndarray, ys: float, pu: np.ndarray, zs: np.ndarray, ps: np.ndarray,
+            side) -> np.ndarray:
+    """s0 + (zu +- ys pu) - (zs +- ys ps) [m], ``side`` np.add (left) or np.subtract (right), in two arrays
+    instead of five temporaries (the same operations in the same order).
+
+    ``s0``: static travel [m]; ``zu``, ``zs``: axle and body bounce [m]; ``ys``: spring half-track [m]; ``pu``,
+    ``ps``: axle and body roll [rad].
+    """
+    a = side(zu, np.multiply(ys, pu))
+    b = np.multiply(ys, ps)
+    b = side(zs, b, out=b)
+    np.add(a, s0, out=a)
+    return np.subtract(a, b, out=a)
+
+
 def _response(p: HalfCarParams, left: TrackInput, right: TrackInput, out: np.ndarray) -> TimeResponse:
     """out: (16, n+1) rows STATE, a_s, alpha_s, a_u, alpha_u, F_susp_L/R, F_tyre_L/R."""
     s0, ys = p.static_travel, p.spring_half_track
@@ -276,8 +308,8 @@ def _response(p: HalfCarParams, left: TrackInput, right: TrackInput, out: np.nda
                               "F_tyre_R")):
         sig[name] = out[8 + i]
     # derived signals on first access (an objective rarely needs them)
-    lazy = {"travel_L": lambda: s0 + (zu + ys * pu) - (zs + ys * ps),
-            "travel_R": lambda: s0 + (zu - ys * pu) - (zs - ys * ps),
+    lazy = {"travel_L": lambda: _travel(s0, zu, ys, pu, zs, ps, np.add),
+            "travel_R": lambda: _travel(s0, zu, ys, pu, zs, ps, np.subtract),
             "in_contact_L": lambda: (out[14] > 0.0).astype(float),
             "in_contact_R": lambda: (out[15] > 0.0).astype(float)}
     return TimeResponse(left.t, sig, UNITS, _info(p), lazy)
@@ -362,7 +394,7 @@ def simulate(p: HalfCarParams, left: TrackInput, right: TrackInput, x0=None) -> 
 
 
 def _simulate_rk4(p, left, right, x0):
-    check_dt(left.dt, p.max_stable_dt, "half car")
+    check_step(p, left.dt, "half car")
     leg, hp = p.packed()
     out = np.empty((16, left.n_steps + 1))
     bad = kernels.half_car_rk4(leg, hp, left.dt, left.z, left.zd, right.z, right.zd, x0, out)
@@ -389,11 +421,12 @@ def simulate_rk4(p: HalfCarParams, left: TrackInput, right: TrackInput) -> TimeR
 
 
 def simulate_batch(designs: list[HalfCarParams], left: TrackInput,
-                   right: TrackInput) -> list[TimeResponse | SimulationError]:
+                   right: TrackInput, buffer: dict | None = None) -> list[TimeResponse | SimulationError]:
     """Simulate many designs on one road pair; nonlinear ones in parallel (numba prange).
 
     ``left``, ``right``: road inputs under the left and right wheels (same step and length), shared by all
-    ``designs``.
+    ``designs``; ``buffer``: a dict kept between batches to reuse the output array in (the responses are then
+    valid until the next batch with it; see :func:`lumped.models.batch.simulate_designs`), or None.
     """
     _check_inputs(left, right)
 
@@ -403,7 +436,7 @@ def simulate_batch(designs: list[HalfCarParams], left: TrackInput,
 
     return simulate_designs(designs, lambda d: _linear_response(d, left, right), rk4_batch,
                             lambda d, out: _checked(d, _response(d, left, right, out)), 16, left.n_steps + 1,
-                            left.dt, "half car")
+                            left.dt, "half car", buffer)
 
 
 def simulate_reference(p: HalfCarParams, left: TrackInput, right: TrackInput, rtol: float = 1e-9,
