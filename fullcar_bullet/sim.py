@@ -33,8 +33,10 @@ is per call (each query copies the whole body state, and each joint named costs 
    the brake torque as their limit, sent when a control block changes them), active only while braking.
 
 :meth:`VanSim.measure` reads the joints and the base at the sample rate, and the next block's first step
-uses what it read. With the road looked up, nothing in Bullet touches the ground, so no ground body is
-built; ``docs/performance.md`` has the measured costs of each call.
+uses what it read. :meth:`VanSim.record_samples` instead takes samples inside the loop from the states each
+step queries (a ride's 500 Hz), the wheels' frames computed from the base and the joints when they are
+taken. With the road looked up, nothing in Bullet touches the ground, so no ground body is built;
+``docs/performance.md`` has the measured costs of each call.
 
 ``reference_step=True`` runs the straightforward step the fast one is checked against: each tyre's force
 applied at its contact point and its aligning torque on the wheel, the steering by Bullet's velocity
@@ -65,6 +67,7 @@ point).
 from __future__ import annotations
 
 import math
+import struct
 import tempfile
 from dataclasses import dataclass
 from pathlib import Path
@@ -107,6 +110,7 @@ from fullcar_bullet.kernels import (
     pack_van,
     van_step_base_entry,
     van_step_entry,
+    wheel_frames,
 )
 from fullcar_bullet.model import (
     REAR_STEER_JOINT,
@@ -141,6 +145,14 @@ RAY_MARGIN = 0.15
 # The flat slabs before and after a heightfield: length along x [m] and half width [m].
 SLAB_LENGTH = 2000.0
 SLAB_HALF_WIDTH = 60.0
+# Columns of the rows VanSim.record_samples writes (Samples.rows): the time [s]; the sprung CG's position
+# [m], quaternion (x, y, z, w), velocity [m/s] and angular velocity [rad/s] in the world frame; the joint
+# positions in state_j's order (struts and rear heave [m], rear axle roll, spins, steering FL, FR and rear
+# [rad]); the drag force x, y [N] of the block; the compiled step's outputs of the step before
+# (kernels.OUT_FZ .. OUT_SUM_FY: Fz, Fx, Fy, Mz, clearance, travel, the sums of the tyres' world Gx, Gy).
+ROW_T, ROW_POS, ROW_ORN, ROW_VEL, ROW_OMG, ROW_JOINTS, ROW_AERO, ROW_OUT = 0, 1, 4, 8, 11, 14, 25, 27
+ROW_SIZE = ROW_OUT + OUT_SUM_FY + 1
+ROW_BYTES, OUT_AT = 8 * ROW_SIZE, 8 * ROW_OUT  # a row's bytes, and where the outputs start
 
 
 @dataclass(frozen=True)
@@ -186,6 +198,35 @@ class Measurement:
     clearance: tuple[float, ...]               # lowest tyre point above the road [m] (< 0: deflected)
     wheel_poses: tuple[tuple[float, ...], ...]  # 4 x (x, y, z, qx, qy, qz, qw)
     rear_steer: float = 0.0                    # rear axle yaw relative to the body (roll steer) [rad]
+
+
+class Samples:
+    """The van's state every ``every`` physics steps, written by :meth:`VanSim.advance` inside its step loop
+    from the states the loop queries anyway (:meth:`VanSim.record_samples`): one row of ``ROW_SIZE`` floats per
+    sample (columns ``ROW_*``), ``rows[:n]`` not yet taken (:meth:`VanSim.take_samples`). ``latest`` is (t [s],
+    CG position [m], quaternion (x, y, z, w), CG velocity [m/s]) of the newest sample taken at the end of a
+    block (or the start), what a driver reads before the next block.
+
+    ``every``: physics steps per sample; ``capacity``: rows allocated (doubled when full).
+    """
+
+    # a row's first ROW_OUT values are packed from a tuple (numpy's assignment of a tuple cost 2 us a row), the
+    # step's outputs copied as bytes
+    _pack = struct.Struct(f"@{ROW_OUT}d").pack_into
+
+    def __init__(self, every: int, capacity: int = 256):
+        self.every = int(every)
+        self.n = 0
+        self.latest = None
+        self._alloc(np.empty((capacity, ROW_SIZE)))
+
+    def _alloc(self, rows: np.ndarray) -> None:
+        self.rows, self.capacity = rows, rows.shape[0]
+        self.bytes = memoryview(rows).cast("B")
+
+    def grow(self) -> None:
+        """Double the rows allocated (the rows written are kept)."""
+        self._alloc(np.concatenate([self.rows, np.empty_like(self.rows)]))
 
 
 def front_strut_forces(leg: SuspensionLeg, bar: AntiRollBar, geo: FrontGeometry):
@@ -426,6 +467,7 @@ class VanSim:
         self._work = np.zeros(W_SIZE)
         self._slip = self._work[W_SLIP:W_SLIP + 8]
         self._out = self._work[W_OUT:W_OUT + OUT_SIZE]
+        self.samples: Samples | None = None  # record_samples
         # the energy budget of the plausibility guard (see _check_plausible): the start's kinetic energy
         self.start_z = z_cg
         self.start_energy = 0.5 * self.total_mass * (speed * speed) + 0.5 * v.mass.sprung_yaw_inertia * yaw_rate ** 2
@@ -443,6 +485,10 @@ class VanSim:
         self.last_travel = [s0f, s0f, s0r, s0r]
         self.last_clearance = [-fz / v.tyre.vertical_stiffness for fz in loads]
         self.last_force = (0.0, 0.0)
+        # before the first step the outputs are the start's (a sample at t = 0 reads them from _out)
+        out = self._out
+        out[OUT_FZ:OUT_FZ + 4], out[OUT_TRAVEL:OUT_TRAVEL + 4] = loads, self.last_travel
+        out[OUT_CLEAR:OUT_CLEAR + 4] = self.last_clearance
         self._prepare_rays()
         self._const = self._loop_constants({lk.name: lk for lk in links})
 
@@ -586,7 +632,8 @@ class VanSim:
             state_j, torque_j, van, packed, grid = c.state_j, c.torque_j, c.van_step, c.packed, c.grid
             # the first step's states: what measure() read at this step, if it did
             ahead = None if measured is None else measured[1:]
-            for _ in range(n):
+            s0, take, every, due = self._sampling()
+            for j in range(n):
                 if ahead is None:
                     js = get_joints(body, state_j, cid)
                     bp, bo = get_base(body, cid)
@@ -594,6 +641,9 @@ class VanSim:
                 else:
                     bp, bo, bv, bw, js = ahead
                     ahead = None
+                if j == due:  # record_samples: the state after the step before
+                    take(s0 + j, js, bp, bo, bv, bw)
+                    due += every
                 # every suspension and tyre force in one compiled call (fullcar_bullet.kernels.van_step_base),
                 # which finds the wheels from the base's state and the joints', and looks the road up under
                 # them; the joint states are unpacked here: handing numba the nested tuples cost more
@@ -617,6 +667,18 @@ class VanSim:
             self.last_travel = o[OUT_TRAVEL:OUT_TRAVEL + 4]
             self.last_clearance = o[OUT_CLEAR:OUT_CLEAR + 4]
             self.last_force = (o[OUT_SUM_FX] + aero_f[0], o[OUT_SUM_FY] + aero_f[1])
+            if self.samples is not None and self.steps % self.samples.every == 0:
+                self._sample_now()
+
+    def _sampling(self):
+        """(steps so far, the sample writer, steps per sample, the step of the block at which the next
+        sample is due: -1 without record_samples) for a block's loop; a block's last sample is taken after it
+        (_sample_now)."""
+        s0 = self.steps
+        if self.samples is None:
+            return s0, None, 0, -1
+        every = self.samples.every
+        return s0, self._sample, every, every - s0 % every
 
     def _advance_general(self, n: int):
         """``n`` steps of :meth:`advance` on cast rays (``Ground(ray_cast=True)``: the wheels' link states,
@@ -637,8 +699,12 @@ class VanSim:
         drive_t, gv = tuple(w[W_DRIVE:W_DRIVE + 4]), tuple(w[W_GV:W_GV + 4])
         aero_f, aero_p = tuple(w[W_AERO_F:W_AERO_F + 3]), tuple(w[W_AERO_P:W_AERO_P + 3])
         ray_cast, reference = c.ray_cast, c.reference
-        for _ in range(n):
+        s0, take, every, due = self._sampling()
+        for j in range(n):
             js = get_joints(body, state_j, cid)
+            if j == due:  # record_samples: the state after the step before
+                take(s0 + j, js, *get_base(body, cid), *get_velocity(body, cid))
+                due += every
             (q_fl, v_fl, _, _), (q_fr, v_fr, _, _), (q_h, v_h, _, _), (psi, v_psi, _, _), \
                 (a_fl, w_fl, _, _), (a_fr, w_fr, _, _), (a_rl, w_rl, _, _), (a_rr, w_rr, _, _), \
                 (d_fl, u_fl, _, _), (d_fr, u_fr, _, _), (d_r, u_r, _, _) = js
@@ -710,16 +776,23 @@ class VanSim:
     MAX_RISE = 1.0  # m of body CG above its start
     MAX_PITCH = math.radians(45.0)  # rad
 
-    def _check_plausible(self, pos, vel, rates, pitch) -> None:
-        v = self.vehicle
-        m = self.total_mass
-        ms = v.mass
+    def _energy(self, vel, rates, z):
+        """The body's kinetic and potential energy [J] from the CG velocity ``vel`` (x, y, z) [m/s], the body
+        rates ``rates`` (roll, pitch about the body axes, yaw) [rad/s] and the CG height ``z`` [m] (floats or
+        arrays)."""
+        ms, m = self.vehicle.mass, self.total_mass
         kinetic = 0.5 * m * (vel[0] ** 2 + vel[1] ** 2 + vel[2] ** 2) + 0.5 * (
             ms.sprung_roll_inertia * rates[0] ** 2 + ms.sprung_pitch_inertia * rates[1] ** 2
             + ms.sprung_yaw_inertia * rates[2] ** 2)
-        energy = kinetic + m * GRAVITY * (pos[2] - self.start_z)
-        budget = (self.start_energy * (1.0 + self.ENERGY_MARGIN) + self.ENERGY_FLOOR
-                  + v.driveline.max_wheel_power * self.t)
+        return kinetic + m * GRAVITY * (z - self.start_z)
+
+    def _energy_budget(self, t):
+        """The energy [J] the body may have at time ``t`` [s] (float or array): see the guard above."""
+        return (self.start_energy * (1.0 + self.ENERGY_MARGIN) + self.ENERGY_FLOOR
+                + self.vehicle.driveline.max_wheel_power * t)
+
+    def _check_plausible(self, t, pos, vel, rates, pitch) -> None:
+        energy, budget = self._energy(vel, rates, pos[2]), self._energy_budget(t)
         why = None
         if energy > budget:
             why = (f"the body's energy {energy / 1e3:.1f} kJ exceeds the start's plus all the driveline could "
@@ -730,21 +803,28 @@ class VanSim:
         elif abs(pitch) > self.MAX_PITCH:
             why = f"the body pitched {math.degrees(pitch):.0f} deg"
         if why is not None:
-            raise SimulationError(f"the full car run is implausible at t = {self.t:.3f} s: {why}; check the "
+            raise SimulationError(f"the full car run is implausible at t = {t:.3f} s: {why}; check the "
                                   "suspension set's scale factors and the time step")
+
+    def _checked_state(self, t, pos, orn, vel, omg):
+        """(roll, pitch, yaw [rad], roll rate, pitch rate about the body axes [rad/s]) of the base state at
+        time ``t`` [s] (position ``pos`` [m], quaternion ``orn``, velocity ``vel`` [m/s], angular velocity
+        ``omg`` [rad/s]); SimulationError if it is not finite or not plausible (the guard above)."""
+        # one test for all thirteen: a non-finite component makes the sum non-finite
+        if not math.isfinite(sum(pos) + sum(orn) + sum(vel) + sum(omg)):
+            raise SimulationError(f"the full car diverged at t = {t:.3f} s (non-finite body state)")
+        roll, pitch, yaw = euler_from_quaternion(orn)
+        p, q, _ = _rotate_inverse(orn, omg)
+        self._check_plausible(t, pos, vel, (p, q, omg[2]), pitch)
+        return roll, pitch, yaw, p, q
 
     def measure(self) -> Measurement:
         """The state after the last step (four pybullet queries; call it at the sample rate)."""
         cid, body = self.cid, self.body
         pos, orn = pb.getBasePositionAndOrientation(body, cid)
         vel, omg = pb.getBaseVelocity(body, cid)
-        # one test for all thirteen: a non-finite component makes the sum non-finite
-        if not math.isfinite(sum(pos) + sum(orn) + sum(vel) + sum(omg)):
-            raise SimulationError(f"the full car diverged at t = {self.t:.3f} s (non-finite body state)")
-        roll, pitch, yaw = euler_from_quaternion(orn)
-        p, q, _ = _rotate_inverse(orn, omg)
+        roll, pitch, yaw, p, q = self._checked_state(self.t, pos, orn, vel, omg)
         r = omg[2]  # yaw velocity about the vertical (ISO 8855 intermediate axes); p, q about the body axes
-        self._check_plausible(pos, vel, (p, q, r), pitch)
         js = pb.getJointStates(body, self._const.state_j, cid)
         # what set_controls and the next advance read at this step (the same state: no extra queries)
         self._measured = (self.steps, pos, orn, vel, omg, js)
@@ -764,3 +844,94 @@ class VanSim:
             clearance=tuple(self.last_clearance), wheel_poses=(c0 + q0, c1 + q1, c2 + q2, c3 + q3),
             rear_steer=js[10][0])
 
+    # ------------------------------------------------------------------------------------------------
+    # Samples inside the step loop (a ride records 500 per second): the same state as measure() at the same
+    # instants, from the joint and base states the loop queries and the compiled step's outputs, written to
+    # a numpy row; the derived quantities and the wheels' frames are computed per block.
+    def record_samples(self, every: int) -> Samples:
+        """From now on sample the state every ``every`` physics steps inside :meth:`advance` (a block's
+        steps should be a multiple of it, so that each block ends with a sample); the present state is the
+        first sample. Every sample passes measure()'s guard when taken (:meth:`take_samples`); one at a
+        block's end (what a driver reads) must be finite at once. Returns the :class:`Samples` buffer.
+
+        ``every``: physics steps per sample (>= 1).
+        """
+        if not (isinstance(every, int) and every >= 1):
+            raise ValueError(f"every must be a number of steps >= 1, got {every!r}")
+        self.samples = Samples(every)
+        self._out_bytes = memoryview(self._out[:ROW_SIZE - ROW_OUT]).cast("B")  # what a row copies of the outputs
+        self._sample_now()
+        return self.samples
+
+    def _sample(self, steps, js, pos, orn, vel, omg):
+        """Write the sample of the state after step ``steps``: the step loop's joint states ``js``
+        (``state_j``), the base's position ``pos`` [m], quaternion ``orn``, velocity ``vel`` [m/s] and angular
+        velocity ``omg`` [rad/s], and the outputs of the step before (the wheels' frames follow from the base
+        and the joints when the samples are taken)."""
+        a, s = self.aero_force, self.samples
+        n = s.n
+        if n == s.capacity:
+            s.grow()
+        at = n * ROW_BYTES
+        s._pack(s.bytes, at, steps * self.dt, *pos, *orn, *vel, *omg, js[0][0], js[1][0], js[2][0], js[3][0],
+                js[4][0], js[5][0], js[6][0], js[7][0], js[8][0], js[9][0], js[10][0], a[0], a[1])
+        s.bytes[at + OUT_AT:at + ROW_BYTES] = self._out_bytes
+        s.n = n + 1
+
+    def _sample_now(self) -> None:
+        """Sample the present state (the start, or a block's end) and check that it is finite; keep its queries as
+        measure() does, for set_controls and the next block's first step."""
+        cid, body = self.cid, self.body
+        pos, orn = pb.getBasePositionAndOrientation(body, cid)
+        vel, omg = pb.getBaseVelocity(body, cid)
+        js = pb.getJointStates(body, self._const.state_j, cid)
+        self._sample(self.steps, js, pos, orn, vel, omg)
+        # what the driver reads is finite; the guard itself runs on every sample when they are taken
+        if not math.isfinite(sum(pos) + sum(orn) + sum(vel) + sum(omg)):
+            raise SimulationError(f"the full car diverged at t = {self.t:.3f} s (non-finite body state)")
+        self._measured = (self.steps, pos, orn, vel, omg, js)
+        self.samples.latest = (self.t, pos, orn, vel)
+
+    def take_samples(self) -> tuple[dict, SimulationError | None]:
+        """The samples written since the last call, as arrays, and the buffer emptied; every sample passes
+        measure()'s guard. Returns (columns, error): the columns are :class:`Measurement`'s fields, each an
+        array with one row per sample (t (n,), position (n, 3), ..., wheel_poses (n, 4, 7)), up to the first
+        sample that fails the guard; error is that failure's :class:`SimulationError`, else None."""
+        s = self.samples
+        r = s.rows[:s.n].copy()
+        s.n = 0
+        t, pos, vel, omg = r[:, ROW_T], r[:, ROW_POS:ROW_POS + 3], r[:, ROW_VEL:ROW_VEL + 3], r[:, ROW_OMG:ROW_OMG + 3]
+        x, y, z, w = r[:, ROW_ORN:ROW_ORN + 4].T
+        # euler_from_quaternion and _rotate_inverse on the arrays
+        roll = np.arctan2(2.0 * (w * x + y * z), 1.0 - 2.0 * (x * x + y * y))
+        pitch = np.arcsin(np.clip(2.0 * (w * y - z * x), -1.0, 1.0))
+        yaw = np.arctan2(2.0 * (w * z + x * y), 1.0 - 2.0 * (y * y + z * z))
+        wx, wy, wz = omg.T
+        p = (1 - 2 * (y * y + z * z)) * wx + 2 * (x * y + w * z) * wy + 2 * (x * z - w * y) * wz
+        q = 2 * (x * y - w * z) * wx + (1 - 2 * (x * x + z * z)) * wy + 2 * (y * z + w * x) * wz
+        v = vel.T
+        bad = ~np.isfinite(r[:, ROW_POS:ROW_JOINTS]).all(axis=1) | (pos[:, 2] - self.start_z > self.MAX_RISE)
+        bad |= (self._energy(v, (p, q, wz), pos[:, 2]) > self._energy_budget(t)) | (np.abs(pitch) > self.MAX_PITCH)
+        n, error = len(t), None
+        for i in np.flatnonzero(bad):  # the guard's own verdict and message on the first failing sample
+            try:
+                self._checked_state(float(t[i]), tuple(pos[i]), tuple(r[i, ROW_ORN:ROW_ORN + 4]), tuple(vel[i]),
+                                    tuple(omg[i]))
+            except SimulationError as e:
+                n, error = int(i), e
+                break
+        fx, fy = r[:, ROW_OUT + OUT_SUM_FX] + r[:, ROW_AERO], r[:, ROW_OUT + OUT_SUM_FY] + r[:, ROW_AERO + 1]
+        cy, sy, m = np.cos(yaw), np.sin(yaw), self.total_mass
+        o, j = ROW_OUT, ROW_JOINTS
+        fz = r[:, o + OUT_FZ:o + OUT_FZ + 4]
+        wheels = np.empty((len(t), 4, 7))
+        wheel_frames(self._const.kinematics, r[:, ROW_POS:ROW_VEL], np.ascontiguousarray(r[:, j:j + 11]), wheels)
+        cols = dict(t=t, position=pos, orientation=r[:, ROW_ORN:ROW_ORN + 4], roll=roll, pitch=pitch, yaw=yaw,
+                    roll_rate=p, pitch_rate=q, yaw_rate=wz, velocity=vel, speed=np.hypot(v[0], v[1]),
+                    ax=(fx * cy + fy * sy) / m, ay=(-fx * sy + fy * cy) / m, steer=r[:, j + 8:j + 10],
+                    Fz=fz, Fx=r[:, o + OUT_FX:o + OUT_FX + 4], Fy=r[:, o + OUT_FY:o + OUT_FY + 4],
+                    travel=r[:, o + OUT_TRAVEL:o + OUT_TRAVEL + 4], wheel_lift=np.where(fz > 0.0, 0.0, 1.0),
+                    clearance=r[:, o + OUT_CLEAR:o + OUT_CLEAR + 4], wheel_poses=wheels, rear_steer=r[:, j + 10])
+        if n < len(t):
+            cols = {k: a[:n] for k, a in cols.items()}
+        return cols, error
