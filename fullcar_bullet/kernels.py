@@ -827,6 +827,35 @@ def carrier_states(kin, bp, bo, bv, bw, q_fl, v_fl, q_fr, v_fr, q_h, v_h, psi, v
     return fl, fr, rl, rr
 
 
+@njit(cache=True, inline="always")
+def _wheel_frame(out, k, i, wheel, spin):
+    """out[k, i] = wheel ``i``'s centre [m] and orientation (its carrier's turned by ``spin`` [rad] about y)."""
+    c, o = wheel[0], wheel[1]
+    h = 0.5 * spin
+    q = _qmul(o, (0.0, math.sin(h), 0.0, math.cos(h)))
+    out[k, i, 0], out[k, i, 1], out[k, i, 2] = c
+    out[k, i, 3], out[k, i, 4], out[k, i, 5], out[k, i, 6] = q
+
+
+@njit(cache=True)
+def wheel_frames(kin, base, joints, out):
+    """The wheels' link frames, as ``getLinkStates`` gives them (quaternions up to their sign), for many
+    states at once: out[k, i] = (x, y, z [m], qx, qy, qz, qw) of wheel i (FL, FR, RL, RR) from the base's
+    pose ``base[k]`` (x, y, z [m], quaternion x, y, z, w) and the joint positions ``joints[k]`` (the struts
+    and rear heave [m], the rear axle's roll, the four spins, the steering FL, FR and the rear axle's [rad]:
+    the order of VanSim's ``state_j``), by :func:`carrier_states`. ``kin``: :func:`pack_kinematics`; ``out``:
+    (n, 4, 7)."""
+    zero = (0.0, 0.0, 0.0)
+    for k in range(base.shape[0]):
+        b, q = base[k], joints[k]
+        fl, fr, rl, rr = carrier_states(kin, (b[0], b[1], b[2]), (b[3], b[4], b[5], b[6]), zero, zero, q[0], 0.0,
+                                        q[1], 0.0, q[2], 0.0, q[3], 0.0, q[8], 0.0, q[9], 0.0, q[10], 0.0)
+        _wheel_frame(out, k, 0, fl, q[4])
+        _wheel_frame(out, k, 1, fr, q[5])
+        _wheel_frame(out, k, 2, rl, q[6])
+        _wheel_frame(out, k, 3, rr, q[7])
+
+
 # The fast step's constants in one array (pack_step: a header of the parts' start indices, then the tyre,
 # the step constants, the two legs, the kinematics, the ground, the rays' offsets and the tyre sides) and its
 # state in another (the steering array of pack_steer, the slip states, the outputs, and what a control block

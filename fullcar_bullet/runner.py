@@ -1,10 +1,11 @@
 """Running a manoeuvre on the full car: :func:`run_manoeuvre` and one runner per manoeuvre type.
 
 Every run samples the van every ``sample_dt`` (100 Hz by default, a multiple of the physics step) and
-updates the driver, the speed controller and the steering targets at the same instants; between samples
-the physics runs at ``dt`` (1 kHz by default) with the steering targets interpolated linearly (one control
-period of actuator delay). Runs are deterministic: no wall clock, no unseeded random numbers, a fresh
-pybullet world per simulation segment.
+updates the driver, the speed controller and the steering targets at the same instants; between them the
+physics runs at ``dt`` (1 kHz by default) with the steering targets interpolated linearly (one control
+period of actuator delay). The ride samples at 500 Hz and updates at 100 Hz (``CONTROL_DT``): its samples
+are taken inside each 10 ms block's step loop (:meth:`fullcar_bullet.sim.VanSim.record_samples`). Runs are
+deterministic: no wall clock, no unseeded random numbers, a fresh pybullet world per simulation segment.
 
 ``shorten`` (0 < shorten <= 1, None = the full manoeuvre) shortens what does not change the nature of a
 manoeuvre -- run-in and run-out distances, holding times, the number of speed steps -- never the course,
@@ -33,7 +34,7 @@ from fullcar_bullet.manoeuvres import (
 from fullcar_bullet.model import VanGeometry, check_dt
 from fullcar_bullet.run_record import RunHeader, RunRecord
 from fullcar_bullet.sampling import UNITS, Session, basic_metrics
-from fullcar_bullet.sim import Ground, VanSim
+from fullcar_bullet.sim import ROW_POS, ROW_T, Ground, VanSim, euler_from_quaternion
 from fullcar_bullet.tyre import MagicFormulaTyre
 from fullcar_bullet.urdf import urdf_text
 from fullcar_bullet.world import road_heightfield
@@ -133,12 +134,12 @@ class _Context:
         return VanSim(self.vehicle, self.suspension, self.dt,
                       rays_per_wheel=self.m["simulation"]["rays_per_wheel"], **kw)
 
-    def advance(self, sim: VanSim, delta: float, drive: float, brake: float) -> None:
+    def advance(self, sim: VanSim, delta: float, drive: float, brake: float, steps: int | None = None) -> None:
         """Set the road-wheel angles for the bicycle angle ``delta`` [rad] (Ackermann), the drive and brake
-        commands [N at the wheels], and run the physics to the next sample."""
+        commands [N at the wheels], and run the physics for ``steps`` steps (None: to the next sample)."""
         left, right = self.steer(delta)
         sim.set_controls(left, right, drive, brake)
-        sim.advance(self.n)
+        sim.advance(self.n if steps is None else steps)
 
     def steer(self, delta: float) -> tuple[float, float]:
         v = self.vehicle
@@ -179,8 +180,14 @@ def _software() -> dict:
 def _course(m) -> float:
     """Direction of the CG velocity [rad] (the heading at very low speed): the driver predicts along it, so a
     steady sideslip angle does not bias the steering."""
-    vx, vy = m.velocity[0], m.velocity[1]
-    return math.atan2(vy, vx) if vx * vx + vy * vy > 0.25 else m.yaw
+    return _course_of(m.velocity, m.orientation)
+
+
+def _course_of(velocity, orientation) -> float:
+    """:func:`_course` of the CG ``velocity`` [m/s] (world x, y, ...) and the body's ``orientation``
+    (quaternion x, y, z, w)."""
+    vx, vy = velocity[0], velocity[1]
+    return math.atan2(vy, vx) if vx * vx + vy * vy > 0.25 else euler_from_quaternion(orientation)[2]
 
 
 def _finish(ctx: _Context, summary: dict) -> RunRecord:
@@ -362,6 +369,7 @@ def _run_combined(ctx: _Context) -> RunRecord:
 
 
 CONTROL_DT = 0.01  # s: the ride's driver and speed controller update rate
+TAKE_BLOCKS = 2  # the ride's samples are taken every two record blocks (0.5 s at 500 Hz)
 
 
 def ride_road(m: Manoeuvre, vehicle: Vehicle, seed: int | None = None):
@@ -434,37 +442,61 @@ def _run_ride(ctx: _Context) -> RunRecord:
     speed_ctl = ctx.speed_controller()
     t_max = 10.0 + 2.0 * (x_end - x0) / speed
     reason = "road completed"
-    # driver and speed controller at 100 Hz as in the other manoeuvres; the samples (500 Hz) only record
+    # driver and speed controller at 100 Hz as in the other manoeuvres, one control block of the physics
+    # each; the 500 Hz samples are taken inside the blocks' step loops (VanSim.record_samples)
     every = max(1, int(round(CONTROL_DT / ctx.sample_dt)))
-    k = 0
+    block = every * ctx.n
+    samples = sim.record_samples(ctx.n)
+    ratio = v.steering.ratio
+    checked = 0  # samples checked for the end of the run
     try:
         while True:
-            meas = sim.measure()
-            if k % every == 0:
-                delta = driver.steer(meas.position[0], meas.position[1], _course(meas), meas.speed)
-                drive, brake = speed_ctl(speed, meas.speed, every * ctx.sample_dt)
-            k += 1
-            session.sample(meas, delta * v.steering.ratio, speed, driver.lateral_error)
-            if meas.position[0] >= x_end:
-                break
-            if meas.t > t_max:
-                reason = "time limit"
-                break
-            ctx.advance(sim, delta, drive, brake)
+            t, pos, orn, vel = samples.latest
+            speed_now = math.hypot(vel[0], vel[1])
+            delta = driver.steer(pos[0], pos[1], _course_of(vel, orn), speed_now)
+            drive, brake = speed_ctl(speed, speed_now, every * ctx.sample_dt)
+            session.control(t, delta * ratio, speed, driver.lateral_error)
+            # the run ends at the first sample past the road's end (or the time limit); one of the block's
+            # samples can be past it only if the newest is within a block's travel (1 m: 100 m/s)
+            if pos[0] >= x_end - 1.0 or t > t_max:
+                rows = samples.rows[checked:samples.n]
+                end = (rows[:, ROW_POS] >= x_end) | (rows[:, ROW_T] > t_max)
+                if end.any():
+                    i = int(end.argmax())
+                    reason = "road completed" if rows[i, ROW_POS] >= x_end else "time limit"
+                    samples.n = checked + i + 1
+                    break
+            checked = samples.n
+            if checked >= TAKE_BLOCKS * session.block_samples:  # in bulk: numpy's cost is per call
+                _take_samples(sim, session)
+                checked = 0
+            ctx.advance(sim, delta, drive, brake, block)
+    except SimulationError:
+        session.add_samples(sim.take_samples()[0])  # the samples before the failure
+        raise
     finally:
         sim.close()
+    _take_samples(sim, session)
     session.flush()
-    t, sig = ctx.collected("roll", "roll_rate", "ay", "Fz")
+    t, sig = ctx.collected("roll", "roll_rate", "ay", "Fz", "x", "pitch")
     summary = basic_metrics(t, sig)
     summary.update(termination=reason, entry_speed=speed, road_length=float(road.length), cones_hit=0,
                    ride_stretch_start=stretch.s0, ride_stretch_end=stretch.s1)
     if reason == "road completed":
-        from fullcar_bullet.run_record import RunRecord as _Record
-
-        partial = _Record.concatenate(session.header, session.blocks, {}, [])
-        summary.update(evaluate_ride(partial, v, stretch))
+        # what evaluate_ride reads (the times, x, pitch, roll, Fz and the body pose), not the whole record
+        pose = np.concatenate([b.body_pose for b in session.blocks])
+        summary.update(evaluate_ride(RunRecord(session.header, t, sig, pose, np.zeros((0, 4, 7)), {}), v, stretch))
     summary["passed"] = reason == "road completed"
     return _finish(ctx, summary)
+
+
+def _take_samples(sim: VanSim, session: Session) -> None:
+    """Hand the samples ``sim`` took inside its step loop to ``session``; SimulationError (after the samples
+    before it) if one of them fails the plausibility guard."""
+    cols, error = sim.take_samples()
+    session.add_samples(cols)
+    if error is not None:
+        raise error
 
 
 def _reseed(road: dict, seed: int | None) -> dict:

@@ -21,16 +21,16 @@ b_s = c, k_s = k, b_u = c_t, k_u = k_t.
 from __future__ import annotations
 
 from dataclasses import dataclass, replace
-from functools import cached_property
+from functools import cached_property, lru_cache
 
 import numpy as np
 
 from lumped.errors import SimulationError, check_parameters
 from lumped.excitation.inputs import TrackInput
-from lumped.models import guards, kernels
-from lumped.models.batch import simulate_designs
+from lumped.models import guards, kernels, stability
+from lumped.models.batch import check_step, simulate_designs
 from lumped.models.response import TimeResponse
-from lumped.models.statespace import RK4_STABILITY_LIMIT, StateSpace, check_dt, integrate_linear, output_rows
+from lumped.models.statespace import RK4_STABILITY_LIMIT, StateSpace, integrate_linear, output_rows
 from lumped.vehicle.characteristics import SuspensionLeg
 from lumped.vehicle.description import GRAVITY, Vehicle
 
@@ -96,6 +96,15 @@ class QuarterCarParams:
     def max_stable_dt(self) -> float:
         """Largest stable RK4 step [s] for this design (see :func:`max_stable_dt`)."""
         return max_stable_dt(self)
+
+    def certainly_stable(self, dt: float) -> bool:
+        """True when a cheap bound (:mod:`lumped.models.stability`) proves that RK4 at step ``dt`` [s] is
+        within :attr:`max_stable_dt`; False says nothing (the exact check decides).
+
+        ``dt``: the integration step [s].
+        """
+        parts = _stability_parts(self.sprung_mass, self.unsprung_mass, self.tyre_stiffness, self.tyre_damping)
+        return stability.certainly_stable(dt, self.leg, parts)
 
     def packed(self) -> tuple[np.ndarray, np.ndarray]:
         qp = np.array([self.sprung_mass, self.unsprung_mass, self.tyre_stiffness, self.tyre_damping,
@@ -181,8 +190,21 @@ def max_stable_dt(p: QuarterCarParams) -> float:
     return RK4_STABILITY_LIMIT / float(np.max(np.abs(np.linalg.eigvals(A))))
 
 
+@lru_cache(maxsize=64)
+def _stability_parts(ms: float, mu: float, kt: float, ct: float):
+    """:func:`stability.affine_parts` of the linearised quarter car's A in the leg's two rates."""
+    return stability.affine_parts(lambda k, c: _matrices(ms, mu, k, c, kt, ct)[0])
+
+
 # ------------------------------------------------------------------------------------------------------
 # Simulation
+
+def _travel(s0: float, zu: np.ndarray, zs: np.ndarray) -> np.ndarray:
+    """s0 + zu - zs [m] in one new array (the same operations in the same order: a sweep computes it for every
+    design, and each temporary of 20 s at 1 kHz is a fresh 160 kB)."""
+    t = np.add(zu, s0)
+    return np.subtract(t, zs, out=t)
+
 
 def _response(p: QuarterCarParams, road: TrackInput, out: np.ndarray) -> TimeResponse:
     """out: (8, n+1) rows z_s, z_u, v_s, v_u, a_s, a_u, F_susp, F_tyre."""
@@ -191,7 +213,7 @@ def _response(p: QuarterCarParams, road: TrackInput, out: np.ndarray) -> TimeRes
     sig = {"z_r": road.z[::2], "zd_r": road.zd[::2], "z_s": zs, "z_u": zu, "v_s": vs, "v_u": vu,
            "a_s": a_s, "a_u": a_u, "F_susp": fs, "F_tyre": ft}
     # derived signals on first access (an objective rarely needs them)
-    lazy = {"travel": lambda: s0 + zu - zs, "travel_velocity": lambda: vu - vs,
+    lazy = {"travel": lambda: _travel(s0, zu, zs), "travel_velocity": lambda: vu - vs,
             "in_contact": lambda: (ft > 0.0).astype(float)}
     return TimeResponse(road.t, sig, UNITS, {"model": "quarter_car", "static_travel": s0,
                                              "static_tyre_force": p.tyre_stiffness * p.static_tyre_deflection},
@@ -241,7 +263,7 @@ def _linear_response(p: QuarterCarParams, road: TrackInput) -> TimeResponse | No
 
 
 def _run_rk4(p: QuarterCarParams, road: TrackInput, x0) -> TimeResponse:
-    check_dt(road.dt, p.max_stable_dt, "quarter car")
+    check_step(p, road.dt, "quarter car")
     leg, qp = p.packed()
     out = np.empty((8, road.n_steps + 1))
     bad = kernels.quarter_car_rk4(leg, qp, road.dt, road.z, road.zd, np.asarray(x0, dtype=float), out)
@@ -285,15 +307,21 @@ def simulate_rk4(p: QuarterCarParams, road: TrackInput) -> TimeResponse:
     return _run_rk4(p, road, np.zeros(4))
 
 
-def simulate_batch(designs: list[QuarterCarParams], road: TrackInput) -> list[TimeResponse | SimulationError]:
+def simulate_batch(designs: list[QuarterCarParams], road: TrackInput,
+                   buffer: dict | None = None) -> list[TimeResponse | SimulationError]:
     """Simulate many designs on one road, nonlinear ones in parallel (numba prange over the designs).
-    A diverged design gives a :class:`SimulationError` in its place rather than stopping the batch."""
+    A diverged design gives a :class:`SimulationError` in its place rather than stopping the batch.
+
+    ``designs``: the quarter-car parameters; ``road``: the road input under the wheel (its ``dt`` is the step);
+    ``buffer``: a dict kept between batches to reuse the output array in (the responses are then valid until
+    the next batch with it; see :func:`lumped.models.batch.simulate_designs`), or None.
+    """
     def rk4_batch(legs, params, outs, status):
         kernels.quarter_car_batch(legs, params, road.dt, road.z, road.zd, np.zeros(4), outs, status)
 
     return simulate_designs(designs, lambda d: _linear_response(d, road), rk4_batch,
                             lambda d, out: _checked(d, _response(d, road, out)), 8, road.n_steps + 1, road.dt,
-                            "quarter car")
+                            "quarter car", buffer)
 
 
 def simulate_reference(p: QuarterCarParams, road: TrackInput, rtol: float = 1e-9, atol: float = 1e-12,
