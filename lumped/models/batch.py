@@ -63,3 +63,32 @@ def simulate_designs(designs: list, linear_response: Callable, rk4_batch: Callab
             except SimulationError as e:  # an implausible run (lumped.models.guards)
                 res[i] = e
     return res
+
+
+def warm(models: tuple[str, ...] = ("quarter", "half")) -> None:
+    """Compile, or load from numba's cache, the kernels the cases of ``models`` run, with the argument types
+    they run them with: a nonlinear and a linear design of the shipped vehicle on a 0.2 s road, each alone and
+    in a batch. The first use of a kernel in a fresh installation compiles it (seconds); calling this in a
+    thread or another process while other work runs takes that off the critical path.
+
+    ``models``: "quarter" and/or "half".
+    """
+    from lumped.excitation import inputs
+    from lumped.models import half_car, quarter_car
+    from lumped.vehicle.description import load_vehicle
+
+    vehicle = load_vehicle()
+    road = inputs.sine(0.01, 2.0, 0.2, 1e-3)
+    for model in models:
+        if model == "quarter":
+            designs = [quarter_car.QuarterCarParams.from_vehicle(vehicle, "nonlinear", "nonlinear"),
+                       quarter_car.QuarterCarParams.from_vehicle(vehicle, "linear", "linear")]
+            quarter_car.simulate_batch(designs, road)
+            quarter_car.simulate(designs[0], road)
+        elif model == "half":
+            designs = [half_car.HalfCarParams.from_vehicle(vehicle, "nonlinear", "nonlinear"),
+                       half_car.HalfCarParams.from_vehicle(vehicle, "linear", "linear")]
+            half_car.simulate_batch(designs, road, road)
+            half_car.simulate(designs[0], road, road)
+        else:
+            raise ValueError(f"unknown model {model!r}: 'quarter' or 'half'")

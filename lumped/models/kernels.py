@@ -24,6 +24,7 @@ from __future__ import annotations
 
 import math
 from functools import lru_cache
+from types import FunctionType
 
 import numpy as np
 from numba import njit, prange, types
@@ -265,9 +266,11 @@ def packed_force(buf, off, x):
     return (_at(buf, c) + t * _at(buf, c + 1)) + (t * t) * (_at(buf, c + 2) + t * _at(buf, c + 3))
 
 
-@njit(cache=True, inline="never", _nrt=False)
+@njit(cache=True, inline="never", _nrt=False, fastmath=False)
 def _stop_force(buf, off, x):
-    """Out-of-line evaluation for the rarely engaged stops (keeps the RK4 loop body small)."""
+    """Out-of-line evaluation for the rarely engaged stops (keeps the RK4 loop body small). Its flags are
+    given (no FMA contraction): inherited, they were those of the first kernel that compiled it in a
+    process, so the stops' last bits depended on what ran first."""
     return packed_force(buf, off, x)
 
 
@@ -297,6 +300,32 @@ def leg_forces(leg, lay, travel, velocity):
     if -travel > lay[2]:
         e -= _stop_force(leg, lay[6], -travel - lay[2])
     return e, packed_force(leg, lay[4], velocity)
+
+
+# The quarter car's loop inlines the look-ups in LLVM (``forceinline``: compiled once, then marked
+# alwaysinline) instead of with numba's own inliner (``inline="always"``), which rebuilds and copies the
+# callee's numba IR at every call site: its nine copies took 8 of the quarter car's 10 CPU-seconds of cold
+# compile. An LLVM-inlined function keeps its own floating-point flags, so these forms have the loop's FMA
+# contraction; the outputs are bit-identical to the numba-inlined form. The half car keeps numba's
+# inliner: inlined by LLVM, its loop ran about 15 % slower (LLVM duplicated the code after each look-up).
+
+
+def _fma_form(fn, name: str, **calls):
+    """The compiled function ``fn`` compiled again, to be inlined by LLVM with FMA contraction, as ``name``
+    (which gives it cache files of its own), its calls of the global functions named in ``calls`` going to
+    the given compiled functions instead.
+
+    ``fn``: a numba dispatcher; ``name``: the new form's name; ``calls``: global name -> compiled function.
+    """
+    py = fn.py_func
+    form = FunctionType(py.__code__, {**py.__globals__, **calls}, name, py.__defaults__, py.__closure__)
+    form.__qualname__ = name
+    form.__doc__ = py.__doc__
+    return njit(cache=True, forceinline=True, _nrt=False, fastmath={"contract"})(form)
+
+
+_packed_force_fma = _fma_form(packed_force, "_packed_force_fma")
+_leg_forces_fma = _fma_form(leg_forces, "_leg_forces_fma", packed_force=_packed_force_fma)
 
 
 @njit(cache=True)
@@ -348,7 +377,7 @@ def _qc_acc(leg, lay, ims, imu, imi, kt, ct, ft0, liftoff, fs0, travel, w, q, y)
     Returns (p_s, p_u, p_w, F_d, F_susp, F_tyre): the accelerations of body, wheel and travel without the
     damper force F_d, which enters them as + F_d/m_s, - F_d/m_u and - F_d imi. The loop adds it last, in one
     multiply-add, because it ends the stage's longest dependency chain."""
-    e, d = leg_forces(leg, lay, travel, w)
+    e, d = _leg_forces_fma(leg, lay, travel, w)
     # forces relative to static, so a car on a flat road does not move (paper step 1b)
     de = e - fs0
     dft = kt * q + ct * y
@@ -379,7 +408,7 @@ def quarter_car_rk4(leg, qp, dt, zr, zrd, x0, out):
     s0, d0 = qp[5], qp[6]
     ft0 = kt * d0
     lay = leg_layout(leg)
-    fs0 = leg_forces(leg, lay, s0, 0.0)[0]
+    fs0 = _leg_forces_fma(leg, lay, s0, 0.0)[0]
     n = (zr.size - 1) // 2
     zs, zu, vs, vu = x0[0], x0[1], x0[2], x0[3]
     w = vu - vs  # travel velocity, carried as a state

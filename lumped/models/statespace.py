@@ -127,9 +127,13 @@ def integrate_linear(ss: StateSpace, U: np.ndarray, dt: float, model: str, Cy: n
     n = (U.shape[1] - 1) // 2
     X = np.empty((nx, n + 1))
     Y = np.empty((Cy.shape[0], n + 1))
+    # the inputs as a read-only view always: a road's cached arrays are read-only and others are not, and
+    # each flavour would be a signature of its own to compile
+    U = np.ascontiguousarray(U).view()
+    U.flags.writeable = False
     bad = kernels.linear_states_kernel(nx, m, Cy.shape[0])(
         P, np.ascontiguousarray(np.hstack([Q0, Qh, Q1])), np.ascontiguousarray(Cy), np.ascontiguousarray(Dy),
-        np.ascontiguousarray(y0, dtype=float), np.ascontiguousarray(U), X, Y)
+        np.ascontiguousarray(y0, dtype=float), U, X, Y)
     if bad >= 0:
         raise SimulationError(f"{model} simulation diverged at t = {bad * dt:.4f} s (non-finite state)")
     return X, Y
