@@ -296,19 +296,80 @@ def _run(config: RunConfig, out: Path, state: _State, display, early_start: bool
     code = source_digest()
     vehicle_digest = _vehicle_digest(vehicle)
     full_car = _FullCarRuns(config, out, state, vehicle, vehicle_digest, code)
+    kernels = _KernelWarmup([load_case(n).model for n in config.cases] if early_start else [])
     try:
         if early_start:
             # the workers' warm-up (the full car's kernels) and the full-car runs of the sets that take no
             # case optimum go to the engine now and run beside the cases (on a resume, only if some run
             # must be made again)
             full_car.submit(build_sets(config, {}, fixed_only=True), start=not state.previous)
-        _run_stages(config, out, state, display, early_start, vehicle, code, vehicle_digest, full_car)
+        _run_stages(config, out, state, display, early_start, vehicle, code, vehicle_digest, full_car, kernels)
     finally:
+        kernels.close()
         full_car.close()
 
 
+class _KernelWarmup:
+    """The lumped kernels of the cases' models compiled in a background process when numba's cache lacks
+    them (the first run after an install), so that a later model's compile (the half car's, about 25
+    CPU-seconds) runs while this process works through the earlier models' cases: the process compiles the
+    models in the order of the cases, and the cases of a model wait (:meth:`wait`) until it has, then load
+    the kernels from the cache. It compiles the first model too, before the first case starts, so no two
+    processes ever write a cache entry at the same time. Nothing starts when every kernel is cached, or when
+    only the first model's would be compiled (nothing to overlap with).
+
+    ``models``: the cases' models in order ("quarter" / "half"; repeats allowed).
+    """
+
+    def __init__(self, models: list[str]):
+        import subprocess
+        import sys
+
+        from lumped.models.batch import compiled
+
+        order = list(dict.fromkeys(models))
+        self.todo = [m for m in order if not compiled(m)]
+        self.proc = None
+        if not self.todo or self.todo == order[:1]:
+            self.todo = []
+            return
+        self.proc = subprocess.Popen([sys.executable, "-m", "lumped.models.batch", *self.todo],
+                                     stdout=subprocess.PIPE, stderr=subprocess.DEVNULL, text=True)
+
+    def pending(self, model: str) -> bool:
+        """Whether ``model``'s kernels are still being compiled in the background (:meth:`wait` would wait).
+
+        ``model``: "quarter" or "half".
+        """
+        return model in self.todo and self.proc is not None
+
+    def wait(self, model: str) -> None:
+        """Return when ``model``'s kernels are in the cache, or when the background process ended without
+        them (the case then compiles them itself).
+
+        ``model``: the model a case is about to run.
+        """
+        while model in self.todo and self.proc is not None:
+            line = self.proc.stdout.readline()
+            if not line:  # the process ended
+                self.close()
+                return
+            if line.strip() in self.todo:
+                self.todo = self.todo[self.todo.index(line.strip()) + 1:]
+
+    def close(self) -> None:
+        """Stop the background process if it still runs (the job ended early) and release it."""
+        if self.proc is not None:
+            if self.proc.poll() is None:
+                self.proc.terminate()
+            self.proc.wait()
+            self.proc.stdout.close()
+            self.proc = None
+        self.todo = []
+
+
 def _run_stages(config: RunConfig, out: Path, state: _State, display, early_start: bool, vehicle, code: str,
-                vehicle_digest: str, full_car: _FullCarRuns) -> None:
+                vehicle_digest: str, full_car: _FullCarRuns, kernels: _KernelWarmup) -> None:
     from lumped.study.cases import run_case
 
     names = state.names
@@ -321,6 +382,9 @@ def _run_stages(config: RunConfig, out: Path, state: _State, display, early_star
     for name in config.cases:
         case = shorten_case(load_case(name), config.duration_scale)
         case = replace(case, landscape={**case.landscape, "n": config.landscape_n})
+        if kernels.pending(case.model):  # the figures of the cases so far are drawn while the kernels compile
+            _draw_case_figures(config, out, state, display, later_figures)
+        kernels.wait(case.model)
         previous = case_name(case.previous) if case.previous else None
         prev = results.get(previous) if previous else None
         rel = f"cases/{names['cases'][name]}"
@@ -369,22 +433,7 @@ def _run_stages(config: RunConfig, out: Path, state: _State, display, early_star
     t0 = time.perf_counter()
     (out / "verification").mkdir(exist_ok=True)
     full_car.submit([s for s in sets if s.name not in full_car.submitted])
-    if later_figures:
-        from pipeline.case_job import write_case_figures
-
-        fig_bar = display.bar("case figures", total=len(later_figures))
-        for name, result, doc, rel, inputs in later_figures:
-            files = write_case_figures(result, out / rel, doc, formats=_formats(config))
-            for f in [f"{rel}/result.json"] + [f"{rel}/{Path(f).name}" for f in files]:
-                state.add_file(f, inputs)
-            state.doc["timings_s"]["cases_figures"] = (state.doc["timings_s"].get("cases_figures", 0.0)
-                                                       + result.timings.get("figures", 0.0))
-            entry = state.doc["cases"][name]
-            entry["figures"] = [f"{rel}/{Path(f).name}" for f in files]
-            state.doc["outputs"]["figures"] += entry["figures"]
-            fig_bar.advance(1, name)
-            state.save()
-        fig_bar.done(f"{len(later_figures)} cases")
+    _draw_case_figures(config, out, state, display, later_figures)
     # the ride runs were sent first: the comparison is made here while the workers still run the
     # verification runs
     full_car.gather(display, ride=True)
@@ -444,6 +493,33 @@ def _run_stages(config: RunConfig, out: Path, state: _State, display, early_star
         state.doc["outputs"]["report"] = "report.html"
         state.add_file("report.html", outputs_inputs)
     state.doc["timings_s"]["outputs"] = time.perf_counter() - t0
+
+
+def _draw_case_figures(config: RunConfig, out: Path, state: _State, display, later_figures: list) -> None:
+    """Draw the figures of the cases in ``later_figures`` (name, result, result document, folder, inputs
+    digest), record them in the summary, and empty the list.
+
+    ``config``: the run configuration; ``out``: the output folder; ``state``: the run's summary state;
+    ``display``: the progress display; ``later_figures``: the cases whose figures are still to draw.
+    """
+    if not later_figures:
+        return
+    from pipeline.case_job import write_case_figures
+
+    fig_bar = display.bar("case figures", total=len(later_figures))
+    for name, result, doc, rel, inputs in later_figures:
+        files = write_case_figures(result, out / rel, doc, formats=_formats(config))
+        for f in [f"{rel}/result.json"] + [f"{rel}/{Path(f).name}" for f in files]:
+            state.add_file(f, inputs)
+        state.doc["timings_s"]["cases_figures"] = (state.doc["timings_s"].get("cases_figures", 0.0)
+                                                   + result.timings.get("figures", 0.0))
+        entry = state.doc["cases"][name]
+        entry["figures"] = [f"{rel}/{Path(f).name}" for f in files]
+        state.doc["outputs"]["figures"] += entry["figures"]
+        fig_bar.advance(1, name)
+        state.save()
+    fig_bar.done(f"{len(later_figures)} cases")
+    later_figures.clear()
 
 
 def _formats(config: RunConfig) -> tuple[str, ...]:

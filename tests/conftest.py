@@ -46,3 +46,45 @@ def pytest_collection_modifyitems(config, items):
         raise pytest.UsageError(f"tests/conftest.py HEAVY_FIRST names modules that do not exist: {gone}")
     rank = {name: i for i, name in enumerate(HEAVY_FIRST)}
     items.sort(key=lambda item: rank.get(item.path.name, len(rank)))  # stable: the rest keep their order
+
+
+def _warm_half_car():
+    from lumped.models.batch import warm
+
+    warm(("half",))
+
+
+def _warm_quarter_car_and_full_car():
+    from lumped.models.batch import warm
+    from pipeline.series import warm as warm_full_car
+
+    warm(("quarter",))
+    warm_full_car()
+
+
+@pytest.fixture(scope="session", autouse=True)
+def compiled_kernels(request, tmp_path_factory):
+    """With xdist workers, compile the numba kernels at the start in two parts, each worker its own part
+    first: in a fresh checkout both workers otherwise compile the same kernels at the same moment. Each part
+    is compiled under a lock shared by the session's workers, so a worker that reaches the other's part
+    waits for it and then loads it from the checkout's cache instead of compiling it again. Without xdist
+    (or with the kernels cached) it only loads them.
+
+    ``request``: the session's request (tells the xdist worker); ``tmp_path_factory``: gives the session's
+    shared temporary folder, where the locks are.
+    """
+    import fcntl
+
+    worker = getattr(request.config, "workerinput", {}).get("workerid")
+    if worker is None:
+        return
+    parts = [("half-car", _warm_half_car), ("quarter-car-and-full-car", _warm_quarter_car_and_full_car)]
+    first = int(worker.removeprefix("gw") or 0) % len(parts)
+    shared = tmp_path_factory.getbasetemp().parent
+    for name, warm in parts[first:] + parts[:first]:
+        with open(shared / f"kernels-{name}.lock", "w") as lock:
+            fcntl.flock(lock, fcntl.LOCK_EX)
+            try:
+                warm()
+            finally:
+                fcntl.flock(lock, fcntl.LOCK_UN)

@@ -92,3 +92,28 @@ def warm(models: tuple[str, ...] = ("quarter", "half")) -> None:
             half_car.simulate(designs[0], road, road)
         else:
             raise ValueError(f"unknown model {model!r}: 'quarter' or 'half'")
+
+
+_BATCH_KERNELS = {"quarter": "quarter_car_batch", "half": "half_car_batch"}
+
+
+def compiled(model: str) -> bool:
+    """Whether numba's cache holds ``model``'s batch kernel (compiled last by :func:`warm`) for the present
+    source, i.e. whether its first use loads rather than compiles; False when that cannot be told.
+
+    ``model``: "quarter" or "half".
+    """
+    from lumped.models import kernels
+
+    try:
+        return bool(getattr(kernels, _BATCH_KERNELS[model])._cache._cache_file._load_index())
+    except Exception:  # numba's cache internals changed: assume a compile is needed
+        return False
+
+
+if __name__ == "__main__":  # python -m lumped.models.batch MODEL ...: warm each, a line with its name when done
+    import sys
+
+    for name in sys.argv[1:]:
+        warm((name,))
+        print(name, flush=True)
