@@ -4,7 +4,7 @@ compiled inside it, so the signatures that one kernel is compiled for and the ke
 
 The workload runs in a fresh process with an empty ``NUMBA_CACHE_DIR`` (cold) unless ``--warm``:
 
-* ``kernels`` (default): every lumped kernel a case runs, once (``lumped.models.batch.warm``);
+* ``kernels`` (default): every lumped kernel a case runs, once (``lumped.models.warm_kernels.warm``);
 * ``cases``: the default job's six cases with their landscapes (``lumped.study.cases.run_case``);
 * ``job``: the whole default ``suspopt run`` (the engine's workers are other processes: only this
   process's compiles are listed).
@@ -64,7 +64,7 @@ def _census(workload: str) -> list[dict]:
     dispatcher.Dispatcher.compile = compile
     t0 = time.perf_counter()
     if workload == "kernels":
-        from lumped.models.batch import warm
+        from lumped.models.warm_kernels import warm
 
         warm()
     elif workload == "cases":

@@ -325,7 +325,7 @@ class _KernelWarmup:
         import subprocess
         import sys
 
-        from lumped.models.batch import compiled
+        from lumped.models.warm_kernels import compiled
 
         order = list(dict.fromkeys(models))
         self.todo = [m for m in order if not compiled(m)]
@@ -333,7 +333,7 @@ class _KernelWarmup:
         if not self.todo or self.todo == order[:1]:
             self.todo = []
             return
-        self.proc = subprocess.Popen([sys.executable, "-m", "lumped.models.batch", *self.todo],
+        self.proc = subprocess.Popen([sys.executable, "-m", "lumped.models.warm_kernels", *self.todo],
                                      stdout=subprocess.PIPE, stderr=subprocess.DEVNULL, text=True)
 
     def pending(self, model: str) -> bool:

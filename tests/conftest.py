@@ -49,13 +49,13 @@ def pytest_collection_modifyitems(config, items):
 
 
 def _warm_half_car():
-    from lumped.models.batch import warm
+    from lumped.models.warm_kernels import warm
 
     warm(("half",))
 
 
 def _warm_quarter_car_and_full_car():
-    from lumped.models.batch import warm
+    from lumped.models.warm_kernels import warm
     from pipeline.series import warm as warm_full_car
 
     warm(("quarter",))
