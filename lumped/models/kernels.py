@@ -304,10 +304,11 @@ def leg_forces(leg, lay, travel, velocity):
 
 # The quarter car's loop inlines the look-ups in LLVM (``forceinline``: compiled once, then marked
 # alwaysinline) instead of with numba's own inliner (``inline="always"``), which rebuilds and copies the
-# callee's numba IR at every call site: its nine copies took 8 of the quarter car's 10 CPU-seconds of cold
-# compile. An LLVM-inlined function keeps its own floating-point flags, so these forms have the loop's FMA
-# contraction; the outputs are bit-identical to the numba-inlined form. The half car keeps numba's
-# inliner: inlined by LLVM, its loop ran about 15 % slower (LLVM duplicated the code after each look-up).
+# callee's numba IR at every call site: with its nine copies the quarter car's loop took 10-11 CPU-seconds
+# to compile, now about 1.5. An LLVM-inlined function keeps its own floating-point flags, so these forms
+# have the loop's FMA contraction; the outputs are bit-identical to the numba-inlined form. The half car
+# keeps numba's inliner: inlined by LLVM (four arrangements tried) its loop ran 9-35 % slower, LLVM having
+# duplicated the code after each look-up (docs/performance.md).
 
 
 def _fma_form(fn, name: str, **calls):
