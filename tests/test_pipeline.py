@@ -3,6 +3,7 @@ rejects a bad configuration before any work."""
 
 import json
 import math
+import shutil
 import signal
 import subprocess
 import sys
@@ -154,16 +155,56 @@ def _difference(a, b, path: str = "") -> str | None:
     return None if a == b else f"{path}: {a!r} != {b!r}"
 
 
+def _part_of_quick(cases: list[str], sets: list[str], outputs: str = "") -> str:
+    """QUICK with only some of its cases and sets (everything else as in QUICK), and an [outputs] table."""
+    head, *blocks = QUICK.split("[[verification.sets]]\n")
+    kept = [b for b in blocks if b.split('"')[1] in sets]
+    assert len(kept) == len(sets), sets
+    head = head.replace(head[head.index("cases = "):head.index("\n", head.index("cases = "))],
+                        "cases = [" + ", ".join(f'"{c}"' for c in cases) + "]")
+    return head + "".join("[[verification.sets]]\n" + b for b in kept) + (f"[outputs]\n{outputs}\n" if outputs else "")
+
+
+def _as_part(whole: dict, part: dict, cases: list[str], sets: list[str]) -> dict:
+    """The entries of the whole job's numbers ``whole`` that a job of some of its ``cases`` and ``sets`` gives
+    (``part``: that job's numbers, which must hold exactly those cases and sets)."""
+    assert list(part["cases"]) == cases and list(part["sets"]) == sets
+    assert {m: list(r) for m, r in part["verification"].items()} == {"iso3888_1_dlc": sets}
+    assert part["comparison"]["iso3888_1_dlc"], "a comparison of the two sets"
+    return {"cases": {c: whole["cases"][c] for c in cases}, "sets": {s: whole["sets"][s] for s in sets},
+            "verification": {m: {s: whole["verification"][m][s] for s in r} for m, r in part["verification"].items()},
+            "comparison": {m: {k: whole["comparison"][m][k] for k in c} for m, c in part["comparison"].items()},
+            # the findings are sentences made from the numbers above: those of the part, in their order
+            "findings": [f for f in whole["findings"] if f in part["findings"]]}
+
+
 def test_rerun_gives_identical_numbers(quick_run, tmp_path):
     """Every number of summary.json is the same to the last bit on a re-run, apart from wall times and
     output paths. The full-car runs happen in fresh worker processes, so this also checks that nothing
-    depends on a process's memory layout (LAPACK-based fits did: see lumped.signals.lstsq_exact)."""
-    out, doc, cfg = quick_run
+    depends on a process's memory layout (LAPACK-based fits did: see lumped.signals.lstsq_exact).
+
+    The re-run is a part of the quick job, so that the job is not made twice in full: a quarter-car and two
+    half-car cases with their landscapes (the second half-car case starts from the first's optimum), the
+    fixed set run beside the cases (early start) and a set from the cases' optima, both in the lane change
+    on a fresh two-worker cluster, the comparison of the two sets, the findings, the replay and the report.
+    Each of its numbers must equal the quick job's, which also checks that a run does not depend on the
+    other runs of its job. Figures are drawn from these numbers and not part of them; the serial re-run
+    below draws them in both schedules. The cross-fidelity ride runs are checked in fresh worker processes
+    against runs in this process by test_ride_runs_on_the_engine_equal_the_comparison_in_process."""
+    _, doc, _ = quick_run
+    cases, sets = ["qc_nonlinear_damper", "hc_nonlinear", "hc_roll"], ["initial", "nonlinear optimum"]
+    cfg = _write(tmp_path, _part_of_quick(cases, sets, outputs="figures = false"))
     doc2 = run_pipeline(cfg, tmp_path / "again", progress=False)
-    a, b = _numbers(doc), _numbers(doc2)
+    b = _numbers(doc2)
+    a = _as_part(_numbers(doc), b, cases, sets)
+    for c in cases:  # the figures' file names (the part draws none)
+        a["cases"][c] = {k: v for k, v in a["cases"][c].items() if k != "figures"}
+        assert b["cases"][c].pop("figures") == []
+    assert b["findings"], "the part has findings (the nonlinear optimum against the initial set; case 6)"
     for key in ("cases", "sets", "verification", "comparison", "findings"):
         diff = _difference(a[key], b[key], key)
         assert diff is None, diff
+    assert (tmp_path / "again" / "report.html").is_file() and doc2["outputs"]["rrd"]
 
 
 def test_interrupted_run_leaves_readable_outputs(tmp_path):
@@ -338,10 +379,18 @@ rrd = false
 """
 
 
-def test_ride_key_runs_the_cross_fidelity_comparison_in_every_load_state(tmp_path):
-    cfg = _write(tmp_path, RIDE)
-    doc = run_pipeline(cfg, tmp_path / "out", progress=False)
-    out = tmp_path / "out"
+@pytest.fixture(scope="module")
+def ride_run(tmp_path_factory):
+    """The RIDE job on two workers (its ride runs submitted before any case), with its figures and report:
+    the two ride tests below check different things about the same job."""
+    d = tmp_path_factory.mktemp("ride")
+    cfg = _write(d, RIDE.replace("workers = 1", "workers = 2"))
+    doc = run_pipeline(cfg, d / "out", progress=False)
+    return d / "out", doc, cfg
+
+
+def test_ride_key_runs_the_cross_fidelity_comparison_in_every_load_state(ride_run):
+    out, doc, _ = ride_run
     on_disk = json.loads((out / "summary.json").read_text())
     assert on_disk["status"] == "complete"
     schema = json.loads((resources.files("pipeline") / "data" / "summary.schema.json").read_text())
@@ -385,16 +434,24 @@ def _numbers(d: dict) -> dict:
 def test_one_worker_and_no_early_start_give_the_same_numbers(quick_run, tmp_path):
     """The quick job on two workers with early start (the fixed set's runs beside the cases, the case
     figures drawn while the full car runs) and on one worker with its stages one after the other: the
-    same numbers to the last bit, the same outputs listed."""
+    same numbers to the last bit, the same outputs listed.
+
+    The serial run is a part of the quick job (its other cases and sets are in the re-run above): a
+    quarter-car and a half-car case with landscapes and figures, the fixed set and the set from their
+    optima in the lane change, the replay and the report."""
     out, doc, cfg = quick_run
-    serial = _write(tmp_path, QUICK.replace("workers = 2", "workers = 1"))
+    cases, sets = ["qc_linear_random", "hc_linear"], ["initial", "linear optimum"]
+    serial = _write(tmp_path, _part_of_quick(cases, sets).replace("workers = 2", "workers = 1"))
     doc2 = run_pipeline(serial, tmp_path / "serial", progress=False, early_start=False)
-    a, b = _numbers(doc), _numbers(doc2)
+    b = _numbers(doc2)
+    a = _as_part(_numbers(doc), b, cases, sets)
     for key in ("cases", "sets", "verification", "comparison", "findings"):
         diff = _difference(a[key], b[key], key)
         assert diff is None, diff
-    assert doc["outputs"]["figures"] == doc2["outputs"]["figures"]
-    assert doc["outputs"]["mcap"] == doc2["outputs"]["mcap"]
+    part = [f"cases/{c}/" for c in cases] + ["verification/"]
+    assert doc2["outputs"]["figures"] == [f for f in doc["outputs"]["figures"] if f.startswith(tuple(part))]
+    assert doc2["outputs"]["mcap"] == [f for f in doc["outputs"]["mcap"] if f.split("__")[1][:-5] in
+                                       ("initial", "linear_optimum")]
     assert doc2["timings_s"]["cases_figures"] > 0.0 and doc["timings_s"]["cases_figures"] > 0.0
     # the figures listed in each case's result.json are there
     for c in doc["cases"].values():
@@ -402,16 +459,14 @@ def test_one_worker_and_no_early_start_give_the_same_numbers(quick_run, tmp_path
         assert listed and [f.rsplit("/", 1)[-1] for f in c["figures"]] == listed
 
 
-def test_ride_runs_on_the_engine_equal_the_comparison_in_process(tmp_path):
+def test_ride_runs_on_the_engine_equal_the_comparison_in_process(ride_run, tmp_path):
     """The cross-fidelity ride runs made on two workers (submitted before any case runs) give the block
     compare_ride computes running every set itself in this process; a resume reuses every ride recording."""
     from fullcar_bullet.ride_compare import compare_ride
     from lumped.vehicle.description import load_vehicle
     from lumped.vehicle.suspension_set import SuspensionSet
 
-    cfg = _write(tmp_path, RIDE.replace("workers = 1", "workers = 2")
-                 .replace("[outputs]\nrrd = false", "[outputs]\nrrd = false\nfigures = false\nreport = false"))
-    doc = run_pipeline(cfg, tmp_path / "out", progress=False)
+    out, doc, cfg = ride_run
     sets = [SuspensionSet.from_dict(d) for d in doc["sets"].values()]
     direct = compare_ride(sets, load_vehicle(), "ride_iso8608", shorten=0.25)
     from pipeline.plain import jsonable
@@ -419,6 +474,8 @@ def test_ride_runs_on_the_engine_equal_the_comparison_in_process(tmp_path):
     diff = _difference(_numbers(doc)["cross_fidelity"]["ride_iso8608"], json.loads(json.dumps(jsonable(direct))),
                        "ride")
     assert diff is None, diff
+    # the resume in a copy of the folder (the other ride test reads the original)
+    shutil.copytree(out, tmp_path / "out")
     again = run_pipeline(cfg, tmp_path / "out", progress=False, resume=True)
     rides = [f for f in doc["outputs"]["mcap"] if f.startswith("verification/ride_iso8608__")]
     assert len(rides) == 6 and set(rides) <= set(again["reused"])
