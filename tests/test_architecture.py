@@ -6,6 +6,7 @@ The graph is read from the source (ast), every import counted wherever it stands
 is still a dependency), except those under ``if TYPE_CHECKING:`` (type hints only)."""
 
 import ast
+import functools
 import subprocess
 import sys
 from pathlib import Path
@@ -76,6 +77,14 @@ def _imports(name: str, path: Path, modules: dict[str, Path]) -> set[str]:
 
 
 def _graph() -> dict[str, set[str]]:
+    """The import graph of the tree at ROOT (a fresh copy: the tests may change theirs)."""
+    return {n: set(deps) for n, deps in _graph_at(ROOT).items()}
+
+
+@functools.cache
+def _graph_at(root: Path) -> dict[str, set[str]]:
+    """Parsed once per tree and test process: six tests read the same graph of the repository (about
+    a second of parsing each); the fake tree of the checker's own test has another root."""
     modules = _modules()
     return {n: _imports(n, p, modules) for n, p in modules.items()}
 
