@@ -39,6 +39,10 @@ def my_van(tmp_path_factory):
     text = re.sub(r"^landscape = true.*$", "landscape = false", text, flags=re.M)
     text = re.sub(r"^duration_scale = 1.0.*$", "duration_scale = 0.3", text, flags=re.M)
     text = re.sub(r"^manoeuvres = \[.*\]$", "manoeuvres = []", text, flags=re.M)
+    # the cross-fidelity ride stays (on the engine's workers, which must load the modified van too),
+    # shortened: the test checks which van its runs used, not their metrics
+    text, n = re.subn(r"^shorten = 1.0 ", "shorten = 0.25", text, flags=re.M)
+    assert n == 1
     text = text.replace("[outputs]", '[[verification.sets]]\nname = "my optimum"\nfront_case = "qc_nonlinear_damper"\n'
                                       'rear = { spring = "nonlinear", damper = "nonlinear" }\n\n[outputs]')
     text = re.sub(r"^figures = true$", "figures = false", text, flags=re.M)
@@ -54,6 +58,10 @@ def test_template_optimise_and_verify_on_a_modified_vehicle(my_van, tmp_path, ca
     assert (summary["vehicle"]["name"], summary["vehicle"]["source_file"]) == ("test van", str(my_van / "vehicle.toml"))
     result = json.loads((out / "cases" / "qc_nonlinear_damper" / "result.json").read_text())
     assert result["vehicle"]["name"] == "test van"
+    rides = [f for f in summary["outputs"]["mcap"] if f.startswith("verification/ride_iso8608__")]
+    assert len(rides) == 3 and set(summary["cross_fidelity"]["ride_iso8608"]["load_states"]) == {"empty", "half", "gvw"}
+    for f in rides:  # made in the engine's worker processes, on the modified van
+        assert read_metadata(out / f)["suspopt.run"]["vehicle_name"] == "test van", f
     # the same case on the shipped van, by the paper's label: another optimum, so the modified van was used
     assert main(["optimise", "QC case 3", "--no-landscape", "--no-figures", "--out", str(tmp_path / "shipped"),
                  "--quiet"]) == 0
