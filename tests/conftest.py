@@ -1,14 +1,24 @@
 """Shared fixtures. Tests run against the repository checkout (also when the package is installed)."""
 
+import sys
 from pathlib import Path
 
 import pytest
 
-from lumped.vehicle.description import load_vehicle
+# The suite's processes write Python's bytecode caches even where the environment turns them off
+# (PYTHONDONTWRITEBYTECODE=1): otherwise every one of the suite's processes (the two xdist workers,
+# each Dask worker, each subprocess) compiles the project's modules and the rewritten test modules from
+# source again (measured: 2 CPU-s of an xdist worker's 6 s collection, 0.3 s for a process importing
+# the pipeline). The worker processes and subprocesses read the caches these
+# write. (__pycache__ is where numba caches the kernels too, and is ignored by git.) Set before the project
+# is first imported: the fixtures below import it when they run.
+sys.dont_write_bytecode = False
 
 
 @pytest.fixture(scope="session")
 def vehicle():
+    from lumped.vehicle.description import load_vehicle
+
     return load_vehicle()
 
 
