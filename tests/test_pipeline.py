@@ -155,14 +155,38 @@ def _difference(a, b, path: str = "") -> str | None:
     return None if a == b else f"{path}: {a!r} != {b!r}"
 
 
-def _part_of_quick(cases: list[str], sets: list[str], outputs: str = "") -> str:
-    """QUICK with only some of its cases and sets (everything else as in QUICK), and an [outputs] table."""
+def _part_of_quick(cases: list[str], sets: list[str], outputs: str = "", ride: bool = False) -> str:
+    """QUICK with only some of its cases and sets (everything else as in QUICK), the cross-fidelity ride
+    (``ride``) and an [outputs] table."""
     head, *blocks = QUICK.split("[[verification.sets]]\n")
     kept = [b for b in blocks if b.split('"')[1] in sets]
     assert len(kept) == len(sets), sets
     head = head.replace(head[head.index("cases = "):head.index("\n", head.index("cases = "))],
                         "cases = [" + ", ".join(f'"{c}"' for c in cases) + "]")
+    if ride:
+        head = head.replace("workers = 2\n", 'workers = 2\nride = ["ride_iso8608"]\n')
     return head + "".join("[[verification.sets]]\n" + b for b in kept) + (f"[outputs]\n{outputs}\n" if outputs else "")
+
+
+# The two parts of the quick job that the tests below run again (so that it is not made twice in full),
+# each with the cross-fidelity ride added (every set in every load state: 6 runs): on a fresh
+# two-worker cluster without figures, and in this process with its stages one after the other.
+ENGINE_PART = (["qc_nonlinear_damper", "hc_nonlinear", "hc_roll"], ["initial", "nonlinear optimum"])
+SERIAL_PART = (["qc_linear_random", "hc_linear"], ["initial", "linear optimum"])
+
+
+@pytest.fixture(scope="module")
+def engine_part(tmp_path_factory):
+    d = tmp_path_factory.mktemp("engine_part")
+    cfg = _write(d, _part_of_quick(*ENGINE_PART, outputs="figures = false", ride=True))
+    return d / "out", run_pipeline(cfg, d / "out", progress=False), cfg
+
+
+@pytest.fixture(scope="module")
+def serial_part(tmp_path_factory):
+    d = tmp_path_factory.mktemp("serial_part")
+    cfg = _write(d, _part_of_quick(*SERIAL_PART, ride=True).replace("workers = 2", "workers = 1"))
+    return d / "out", run_pipeline(cfg, d / "out", progress=False, early_start=False), cfg
 
 
 def _as_part(whole: dict, part: dict, cases: list[str], sets: list[str]) -> dict:
@@ -178,23 +202,22 @@ def _as_part(whole: dict, part: dict, cases: list[str], sets: list[str]) -> dict
             "findings": [f for f in whole["findings"] if f in part["findings"]]}
 
 
-def test_rerun_gives_identical_numbers(quick_run, tmp_path):
+def test_rerun_gives_identical_numbers(quick_run, engine_part):
     """Every number of summary.json is the same to the last bit on a re-run, apart from wall times and
     output paths. The full-car runs happen in fresh worker processes, so this also checks that nothing
     depends on a process's memory layout (LAPACK-based fits did: see lumped.signals.lstsq_exact).
 
-    The re-run is a part of the quick job, so that the job is not made twice in full: a quarter-car and two
-    half-car cases with their landscapes (the second half-car case starts from the first's optimum), the
-    fixed set run beside the cases (early start) and a set from the cases' optima, both in the lane change
-    on a fresh two-worker cluster, the comparison of the two sets, the findings, the replay and the report.
-    Each of its numbers must equal the quick job's, which also checks that a run does not depend on the
-    other runs of its job. Figures are drawn from these numbers and not part of them; the serial re-run
-    below draws them in both schedules. The cross-fidelity ride runs are checked in fresh worker processes
-    against runs in this process by test_ride_runs_on_the_engine_equal_the_comparison_in_process."""
+    The re-run is a part of the quick job (ENGINE_PART): a quarter-car and two half-car cases with their
+    landscapes (the second half-car case starts from the first's optimum), the fixed set run beside the
+    cases (early start) and a set from the cases' optima, both in the lane change on a fresh two-worker
+    cluster, the comparison of the two sets, the findings, the replay and the report. Each of its numbers
+    must equal the quick job's, which also checks that a run does not depend on the other runs of its job.
+    Figures are drawn from these numbers and not part of them; the serial part draws them in both
+    schedules. Its cross-fidelity ride runs, made in the same fresh workers, are checked against runs in
+    this process by test_ride_runs_on_the_engine_equal_the_comparison_in_process."""
     _, doc, _ = quick_run
-    cases, sets = ["qc_nonlinear_damper", "hc_nonlinear", "hc_roll"], ["initial", "nonlinear optimum"]
-    cfg = _write(tmp_path, _part_of_quick(cases, sets, outputs="figures = false"))
-    doc2 = run_pipeline(cfg, tmp_path / "again", progress=False)
+    out2, doc2, _ = engine_part
+    cases, sets = ENGINE_PART
     b = _numbers(doc2)
     a = _as_part(_numbers(doc), b, cases, sets)
     for c in cases:  # the figures' file names (the part draws none)
@@ -204,7 +227,7 @@ def test_rerun_gives_identical_numbers(quick_run, tmp_path):
     for key in ("cases", "sets", "verification", "comparison", "findings"):
         diff = _difference(a[key], b[key], key)
         assert diff is None, diff
-    assert (tmp_path / "again" / "report.html").is_file() and doc2["outputs"]["rrd"]
+    assert (out2 / "report.html").is_file() and doc2["outputs"]["rrd"]
 
 
 def test_interrupted_run_leaves_readable_outputs(tmp_path):
@@ -357,40 +380,11 @@ def test_an_unstable_start_is_a_clear_error(tmp_path, capsys):
     assert "Traceback" not in err
 
 
-RIDE = """
-schema = "suspopt.run/1"
-[optimisation]
-cases = []
-[verification]
-manoeuvres = []
-ride = ["ride_iso8608"]
-shorten = 0.25
-workers = 1
-[[verification.sets]]
-name = "initial"
-front = { spring = "linear", damper = "nonlinear" }
-rear = { spring = "nonlinear", damper = "nonlinear" }
-[[verification.sets]]
-name = "initial, linearised"
-front = { spring = "linear", damper = "linear" }
-rear = { spring = "linear", damper = "linear" }
-[outputs]
-rrd = false
-"""
-
-
-@pytest.fixture(scope="module")
-def ride_run(tmp_path_factory):
-    """The RIDE job on two workers (its ride runs submitted before any case), with its figures and report:
-    the two ride tests below check different things about the same job."""
-    d = tmp_path_factory.mktemp("ride")
-    cfg = _write(d, RIDE.replace("workers = 1", "workers = 2"))
-    doc = run_pipeline(cfg, d / "out", progress=False)
-    return d / "out", doc, cfg
-
-
-def test_ride_key_runs_the_cross_fidelity_comparison_in_every_load_state(ride_run):
-    out, doc, _ = ride_run
+def test_ride_key_runs_the_cross_fidelity_comparison_in_every_load_state(serial_part):
+    """The ride key (in the serial part of the quick job: two sets, in this process) runs every set in
+    every load state on the full car and the lumped models, records each full-car run, and writes the
+    cross_fidelity block (schema-valid), its figures and the report's section."""
+    out, doc, _ = serial_part
     on_disk = json.loads((out / "summary.json").read_text())
     assert on_disk["status"] == "complete"
     schema = json.loads((resources.files("pipeline") / "data" / "summary.schema.json").read_text())
@@ -398,7 +392,7 @@ def test_ride_key_runs_the_cross_fidelity_comparison_in_every_load_state(ride_ru
     block = on_disk["cross_fidelity"]["ride_iso8608"]
     assert set(block["load_states"]) == {"empty", "half", "gvw"}
     for ls, b in block["load_states"].items():
-        assert set(b["sets"]) == {"initial", "initial, linearised"}
+        assert set(b["sets"]) == {"initial", "linear optimum"}
         for s in b["sets"].values():
             assert s["lumped"] and s["full_car"]
             for k, v in s["full_car"].items():
@@ -411,7 +405,8 @@ def test_ride_key_runs_the_cross_fidelity_comparison_in_every_load_state(ride_ru
         assert on_disk["files"][f]["status"] == "complete"
     assert block["figures"] and all((out / f).is_file() for f in block["figures"])
     html = (out / "report.html").read_text()
-    assert "id='cross-fidelity'" in html and "initial, linearised" in html
+    section = html[html.index("id='cross-fidelity'"):]
+    assert "linear optimum" in section[:section.index("</section>")]
     assert doc["cross_fidelity"]["ride_iso8608"]["agree"] in (True, False)
 
 
@@ -431,27 +426,29 @@ def _numbers(d: dict) -> dict:
     return d
 
 
-def test_one_worker_and_no_early_start_give_the_same_numbers(quick_run, tmp_path):
+def test_one_worker_and_no_early_start_give_the_same_numbers(quick_run, serial_part):
     """The quick job on two workers with early start (the fixed set's runs beside the cases, the case
     figures drawn while the full car runs) and on one worker with its stages one after the other: the
     same numbers to the last bit, the same outputs listed.
 
-    The serial run is a part of the quick job (its other cases and sets are in the re-run above): a
-    quarter-car and a half-car case with landscapes and figures, the fixed set and the set from their
-    optima in the lane change, the replay and the report."""
+    The serial run is a part of the quick job (SERIAL_PART; its other cases and the other set are in
+    the engine part): a quarter-car and a half-car case with landscapes and figures, the fixed set and
+    the set from their optima in the lane change, the replay and the report (and the cross-fidelity ride,
+    which the quick job does not have: its outputs are left out of the lists compared)."""
     out, doc, cfg = quick_run
-    cases, sets = ["qc_linear_random", "hc_linear"], ["initial", "linear optimum"]
-    serial = _write(tmp_path, _part_of_quick(cases, sets).replace("workers = 2", "workers = 1"))
-    doc2 = run_pipeline(serial, tmp_path / "serial", progress=False, early_start=False)
+    _, doc2, _ = serial_part
+    cases, sets = SERIAL_PART
     b = _numbers(doc2)
     a = _as_part(_numbers(doc), b, cases, sets)
     for key in ("cases", "sets", "verification", "comparison", "findings"):
         diff = _difference(a[key], b[key], key)
         assert diff is None, diff
-    part = [f"cases/{c}/" for c in cases] + ["verification/"]
-    assert doc2["outputs"]["figures"] == [f for f in doc["outputs"]["figures"] if f.startswith(tuple(part))]
-    assert doc2["outputs"]["mcap"] == [f for f in doc["outputs"]["mcap"] if f.split("__")[1][:-5] in
-                                       ("initial", "linear_optimum")]
+    part = tuple([f"cases/{c}/" for c in cases] + ["verification/"])
+    ride = "verification/ride_iso8608"
+    assert [f for f in doc2["outputs"]["figures"] if not f.startswith(ride)] == \
+        [f for f in doc["outputs"]["figures"] if f.startswith(part)]
+    assert [f for f in doc2["outputs"]["mcap"] if not f.startswith(ride)] == \
+        [f for f in doc["outputs"]["mcap"] if f.split("__")[1][:-5] in ("initial", "linear_optimum")]
     assert doc2["timings_s"]["cases_figures"] > 0.0 and doc["timings_s"]["cases_figures"] > 0.0
     # the figures listed in each case's result.json are there
     for c in doc["cases"].values():
@@ -459,22 +456,24 @@ def test_one_worker_and_no_early_start_give_the_same_numbers(quick_run, tmp_path
         assert listed and [f.rsplit("/", 1)[-1] for f in c["figures"]] == listed
 
 
-def test_ride_runs_on_the_engine_equal_the_comparison_in_process(ride_run, tmp_path):
-    """The cross-fidelity ride runs made on two workers (submitted before any case runs) give the block
-    compare_ride computes running every set itself in this process; a resume reuses every ride recording."""
+def test_ride_runs_on_the_engine_equal_the_comparison_in_process(engine_part, tmp_path):
+    """The cross-fidelity ride runs made on two workers (the fixed set's submitted before any case runs)
+    give the block compare_ride computes running every set itself in this process; a resume reuses every
+    ride recording."""
     from fullcar_bullet.ride_compare import compare_ride
     from lumped.vehicle.description import load_vehicle
     from lumped.vehicle.suspension_set import SuspensionSet
 
-    out, doc, cfg = ride_run
+    out, doc, cfg = engine_part
     sets = [SuspensionSet.from_dict(d) for d in doc["sets"].values()]
+    assert [s.name for s in sets] == ENGINE_PART[1]
     direct = compare_ride(sets, load_vehicle(), "ride_iso8608", shorten=0.25)
     from pipeline.plain import jsonable
 
     diff = _difference(_numbers(doc)["cross_fidelity"]["ride_iso8608"], json.loads(json.dumps(jsonable(direct))),
                        "ride")
     assert diff is None, diff
-    # the resume in a copy of the folder (the other ride test reads the original)
+    # the resume in a copy of the folder (the other tests read the original)
     shutil.copytree(out, tmp_path / "out")
     again = run_pipeline(cfg, tmp_path / "out", progress=False, resume=True)
     rides = [f for f in doc["outputs"]["mcap"] if f.startswith("verification/ride_iso8608__")]
