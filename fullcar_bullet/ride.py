@@ -21,6 +21,7 @@ from __future__ import annotations
 import dataclasses
 import math
 from dataclasses import dataclass
+from functools import lru_cache
 
 import numpy as np
 
@@ -68,14 +69,26 @@ def heightfield_load_error(road, speed: float, dx: float, vehicle: Vehicle, s0: 
     """
     if not (math.isfinite(speed) and speed > 0.0):
         raise ValueError(f"speed must be a positive number of m/s, got {speed!r}")
+    kt = vehicle.tyre.vertical_stiffness
+    mu = vehicle.mass.unsprung_front_corner
+    ks = getattr(vehicle.front_leg("linear").spring, "coefficient", 0.0)  # the linear variant's wheel rate
+    args = (road, float(speed), float(dx), float(kt), float(mu), float(ks), float(s0), float(s1),
+            float(envelope_length))
+    try:  # the same road, speed, grid and wheel give the same error: computed once per process
+        return _load_error(*args)
+    except TypeError:  # a road that cannot be a dictionary key
+        return _load_error.__wrapped__(*args)
+
+
+@lru_cache(maxsize=4)
+def _load_error(road, speed, dx, kt, mu, ks, s0, s1, envelope_length):
+    """:func:`heightfield_load_error` [N] with the wheel as the tyre rate ``kt`` [N/m], the unsprung mass ``mu``
+    [kg] and the wheel rate ``ks`` [N/m]; the other arguments as there."""
     fine = dx / 8.0
     s = np.arange(s0, s1, fine)
     if s.size < 64:
         raise ValueError(f"the stretch {s0:g}-{s1:g} m is too short to check the heightfield")
     grid = s0 + dx * np.arange(int(math.ceil((s1 - s0) / dx)) + 2)
-    kt = vehicle.tyre.vertical_stiffness
-    mu = vehicle.mass.unsprung_front_corner
-    ks = getattr(vehicle.front_leg("linear").spring, "coefficient", 0.0)  # the linear variant's wheel rate
     w_hop = math.sqrt((kt + ks) / mu)
     zeta = 0.3  # the damper's share at the wheel hop, typical of passive suspensions (bounds the peak only)
     worst = 0.0
@@ -171,17 +184,17 @@ def point_positions(body_pose, point, rotations=None) -> np.ndarray:
     return pose[:, :3] + rot @ np.asarray(point, float)
 
 
-def point_accelerations(t, body_pose, point) -> np.ndarray:
+def point_accelerations(t, body_pose, point, rotations=None) -> np.ndarray:
     """Acceleration (n, 3) [m/s^2] in the body axes of the body point ``point`` (body axes about the
     sprung CG [m]) from sample times ``t`` [s] (uniform) and the body poses ``body_pose`` (n, 7) (CG
     position [m] and quaternion x, y, z, w); see the module docstring. The first and last samples repeat
-    their neighbours."""
+    their neighbours. ``rotations`` are the poses' rotation matrices if already at hand."""
     t = np.asarray(t, float)
     pose = np.asarray(body_pose, float)
     if t.size < 3:
         raise ValueError("need at least 3 samples to differentiate twice")
     h = float(np.mean(np.diff(t)))
-    rot = _rotations(pose[:, 3:])
+    rot = _rotations(pose[:, 3:]) if rotations is None else rotations
     p = point_positions(pose, point, rot)
     a = np.empty_like(p)
     a[1:-1] = (p[2:] - 2.0 * p[1:-1] + p[:-2]) / (h * h)
@@ -241,7 +254,9 @@ def evaluate_ride(record, vehicle: Vehicle, stretch: RideStretch, seat: Seat | N
     fs = 1.0 / float(np.mean(np.diff(t)))
     x = record["x"]
     out: dict = {}
-    acc = {name: point_accelerations(t, record.body_pose, p) for name, p in pts.items()}
+    pose = np.asarray(record.body_pose, float)
+    rot = _rotations(pose[:, 3:])  # once for the four points
+    acc = {name: point_accelerations(t, pose, p, rot) for name, p in pts.items()}
     w_seat = stretch.window(x, pts.seat[0])
     ch = {axis: _channel(acc["seat"][:, i], fs, w_seat, kind)
           for i, (axis, kind) in enumerate((("x", "Wd"), ("y", "Wd"), ("z", "Wk")))}
