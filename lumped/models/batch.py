@@ -83,3 +83,4 @@ def simulate_designs(designs: list, linear_response: Callable, rk4_batch: Callab
             except SimulationError as e:  # an implausible run (lumped.models.guards)
                 res[i] = e
     return res
+
