@@ -1,14 +1,24 @@
 """Shared fixtures. Tests run against the repository checkout (also when the package is installed)."""
 
+import sys
 from pathlib import Path
 
 import pytest
 
-from lumped.vehicle.description import load_vehicle
+# The suite's processes write Python's bytecode caches even where the environment turns them off
+# (PYTHONDONTWRITEBYTECODE=1): otherwise every one of the suite's processes (the two xdist workers,
+# each Dask worker, each subprocess) compiles the project's modules and the rewritten test modules from
+# source again (measured: 2 CPU-s of an xdist worker's 6 s collection, 0.3 s for a process importing
+# the pipeline). The worker processes and subprocesses read the caches these
+# write. (__pycache__ is where numba caches the kernels too, and is ignored by git.) Set before the project
+# is first imported: the fixtures below import it when they run.
+sys.dont_write_bytecode = False
 
 
 @pytest.fixture(scope="session")
 def vehicle():
+    from lumped.vehicle.description import load_vehicle
+
     return load_vehicle()
 
 
@@ -46,3 +56,45 @@ def pytest_collection_modifyitems(config, items):
         raise pytest.UsageError(f"tests/conftest.py HEAVY_FIRST names modules that do not exist: {gone}")
     rank = {name: i for i, name in enumerate(HEAVY_FIRST)}
     items.sort(key=lambda item: rank.get(item.path.name, len(rank)))  # stable: the rest keep their order
+
+
+def _warm_half_car():
+    from lumped.models.warm_kernels import warm
+
+    warm(("half",))
+
+
+def _warm_quarter_car_and_full_car():
+    from lumped.models.warm_kernels import warm
+    from pipeline.series import warm as warm_full_car
+
+    warm(("quarter",))
+    warm_full_car()
+
+
+@pytest.fixture(scope="session", autouse=True)
+def compiled_kernels(request, tmp_path_factory):
+    """With xdist workers, compile the numba kernels at the start in two parts, each worker its own part
+    first: in a fresh checkout both workers otherwise compile the same kernels at the same moment. Each part
+    is compiled under a lock shared by the session's workers, so a worker that reaches the other's part
+    waits for it and then loads it from the checkout's cache instead of compiling it again. Without xdist
+    (or with the kernels cached) it only loads them.
+
+    ``request``: the session's request (tells the xdist worker); ``tmp_path_factory``: gives the session's
+    shared temporary folder, where the locks are.
+    """
+    import fcntl
+
+    worker = getattr(request.config, "workerinput", {}).get("workerid")
+    if worker is None:
+        return
+    parts = [("half-car", _warm_half_car), ("quarter-car-and-full-car", _warm_quarter_car_and_full_car)]
+    first = int(worker.removeprefix("gw") or 0) % len(parts)
+    shared = tmp_path_factory.getbasetemp().parent
+    for name, warm in parts[first:] + parts[:first]:
+        with open(shared / f"kernels-{name}.lock", "w") as lock:
+            fcntl.flock(lock, fcntl.LOCK_EX)
+            try:
+                warm()
+            finally:
+                fcntl.flock(lock, fcntl.LOCK_UN)
