@@ -21,6 +21,7 @@ Each function ``*_figure(result, ...)`` returns a Figure so notebooks can show o
 from __future__ import annotations
 
 import math
+import textwrap
 from pathlib import Path
 
 import numpy as np
@@ -908,7 +909,7 @@ def cross_fidelity_change_figure(block: dict) -> Figure:
                    label=f"{s}: lumped")
             ax.bar(x + width, full, width, color=colours[s], label=f"{s}: full car")
         ax.axhline(0.0, color="k", lw=0.6)
-        ax.set_xticks(np.arange(len(metrics)), [m.replace("_", " ") for m in metrics], fontsize=8)
+        ax.set_xticks(np.arange(len(metrics)), [textwrap.fill(m.replace("_", " "), 18) for m in metrics], fontsize=8)
         ax.set_ylabel(f"change vs '{block['reference_set']}' [%]")
         agree = block["load_states"][ls]["agree"]
         ax.set_title(f"{ls}: rankings {'agree' if agree else 'differ'} between the fidelities", fontsize=9)
