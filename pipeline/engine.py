@@ -126,6 +126,61 @@ def _copy_tree(src: Path, dst: Path) -> None:
         os.replace(tmp, target)
 
 
+# the packages whose numba kernels the tasks run: their caches beside the sources seed a worker's cache
+KERNEL_PACKAGES = ("lumped", "fullcar_bullet")
+
+
+def _fresh_index(index: Path, source: Path) -> bool:
+    """Whether numba's cache index ``index`` was written by this numba for ``source`` as it is now (numba's
+    own test when it loads: the numba version and a stamp of the source file) and names at least one
+    compiled signature; False when that cannot be told (numba's cache internals changed)."""
+    from types import SimpleNamespace
+
+    from numba.core import caching
+
+    try:
+        stamp = caching._SourceFileBackedLocatorMixin.get_source_stamp(SimpleNamespace(_py_file=str(source)))
+        cache = caching.IndexDataCacheFile(str(index.parent), index.name.removesuffix(".nbi"), stamp)
+        return bool(cache._load_index())
+    except Exception:
+        return False
+
+
+def _copy_source_caches(dst: Path) -> None:
+    """Copy into ``dst``, a folder in ``NUMBA_CACHE_DIR``'s layout, the kernels that a process of this
+    installation without ``NUMBA_CACHE_DIR`` cached beside their sources (each package folder's
+    ``__pycache__``: a job's main process, the test suite's processes), for every function whose cache in
+    ``dst`` is missing or stale and whose cache beside the source is fresh. A function's index and data
+    files go together (an index names its own data files), the index last, each through a temporary name
+    and a rename.
+
+    ``dst``: the worker's numba cache folder.
+    """
+    import importlib.util
+
+    from numba.core.caching import _CacheLocator
+
+    for package in KERNEL_PACKAGES:
+        spec = importlib.util.find_spec(package)
+        for root in (spec.submodule_search_locations or []) if spec else []:
+            for index in Path(root).rglob("__pycache__/*.nbi"):
+                # the module's source: numba names a cache "<module>.<function>-<line>.pyXY.nbi"
+                source = index.parent.parent / f"{index.name.split('.')[0]}.py"
+                # where numba looks for that module's caches under NUMBA_CACHE_DIR
+                target = dst / _CacheLocator.get_suitable_cache_subpath(str(source))
+                if _fresh_index(target / index.name, source) or not _fresh_index(index, source):
+                    continue
+                stem = index.name.removesuffix(".nbi")
+                try:
+                    target.mkdir(parents=True, exist_ok=True)
+                    for f in [*index.parent.glob(f"{stem}.*.nbc"), index]:
+                        tmp = target / f"{f.name}.{os.getpid()}.tmp"
+                        shutil.copy2(f, tmp)
+                        os.replace(tmp, target / f.name)
+                except OSError:  # a file replaced while it was read: the worker compiles that function
+                    continue
+
+
 @contextmanager
 def one_thread():
     """numba's parallel loops on one thread in the calling thread while the block runs (a task gets one
@@ -177,6 +232,7 @@ class WorkerSetup(WorkerPlugin):
             fcntl.flock(lock, fcntl.LOCK_EX)
             try:
                 _copy_tree(seed, local)
+                _copy_source_caches(local)
                 _resolve(self.warm)()
                 _copy_tree(local, seed)
             finally:

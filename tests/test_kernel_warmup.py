@@ -1,5 +1,6 @@
 """The lumped kernels' warm-up (lumped.models.warm_kernels.warm) and the job's background compile of them
-(pipeline.job._KernelWarmup)."""
+(pipeline.job._KernelWarmup), and the Dask workers' cache seeded from the caches beside the sources
+(pipeline.engine._copy_source_caches)."""
 
 import os
 import subprocess
@@ -9,8 +10,11 @@ from lumped.models.warm_kernels import compiled
 from pipeline.job import _KernelWarmup
 
 
-def _python(code_or_module: list[str], cache: str) -> str:
-    env = dict(os.environ, NUMBA_CACHE_DIR=cache)
+def _python(code_or_module: list[str], cache: str | None) -> str:
+    """Run Python with numba's cache in ``cache`` (None: beside the sources) and return its output."""
+    env = {k: v for k, v in os.environ.items() if k != "NUMBA_CACHE_DIR"}
+    if cache is not None:
+        env["NUMBA_CACHE_DIR"] = cache
     return subprocess.run([sys.executable, *code_or_module], env=env, capture_output=True, text=True,
                           check=True).stdout
 
@@ -33,3 +37,20 @@ def test_no_background_compile_when_cached_or_nothing_to_overlap():
         assert w.proc is None and not w.pending("quarter")
         w.wait("quarter")  # returns at once
         w.close()
+
+
+def test_a_workers_cache_is_seeded_from_the_caches_beside_the_sources(tmp_path):
+    # a process without NUMBA_CACHE_DIR (a job's main process, the suite's) caches the kernels beside the
+    # sources; a Dask worker's own cache folder (NUMBA_CACHE_DIR) then loads them instead of compiling
+    from pipeline.engine import _copy_source_caches
+
+    _python(["-m", "lumped.models.warm_kernels", "quarter"], None)
+    worker = tmp_path / "worker"
+    probe = ["-c", "from lumped.models.warm_kernels import compiled; print(compiled('quarter'))"]
+    assert _python(probe, str(worker)).split() == ["False"]
+    _copy_source_caches(worker)
+    copied = {f: f.stat().st_ino for f in worker.rglob("*") if f.is_file()}
+    assert any(f.suffix == ".nbi" for f in copied) and any(f.suffix == ".nbc" for f in copied)
+    assert _python(probe, str(worker)).split() == ["True"]
+    _copy_source_caches(worker)  # what the worker's cache holds fresh is kept as it is
+    assert {f: f.stat().st_ino for f in worker.rglob("*") if f.is_file()} == copied  # not replaced
