@@ -372,15 +372,21 @@ def sweep_batch(payload: dict, shared: dict | None = None) -> dict:
     return cols
 
 
-def warm() -> None:
+WARM_CASES = ("qc_linear_random", "qc_nonlinear_damper", "hc_linear", "hc_nonlinear")
+
+
+def warm(cases: tuple[str, ...] = WARM_CASES) -> None:
     """Compile (or load from the cache) every kernel a sweep uses: quarter and half car, linear and
-    nonlinear, one design and a batch, on half a second of road, and the ride metrics' loops."""
+    nonlinear, one design and a batch, on half a second of road, and the ride metrics' loops.
+
+    ``cases``: the paper's cases whose models are warmed (default: all four kinds of model).
+    """
     from lumped.evaluation.ride_metrics import ride_metrics_batch
     from lumped.study.cases import Problem
     from lumped.vehicle.description import load_vehicle
 
     vehicle = load_vehicle()
-    for name in ("qc_linear_random", "qc_nonlinear_damper", "hc_linear", "hc_nonlinear"):
+    for name in cases:
         case = load_case(name)
         case = case.with_options(duration=0.5, transient_cut=0.1, road={**case.road, "length": 20.0})
         p = Problem(case, vehicle)

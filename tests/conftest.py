@@ -67,8 +67,10 @@ def _warm_half_car():
 def _warm_quarter_car_and_full_car():
     from lumped.models.warm_kernels import warm
     from pipeline.series import warm as warm_full_car
+    from pipeline.sweep import warm as warm_sweep
 
     warm(("quarter",))
+    warm_sweep(("qc_linear_random", "qc_nonlinear_damper"))  # the sweeps' ride-metric kernels, on the quarter car
     warm_full_car()
 
 
