@@ -12,11 +12,12 @@ worker count and the order in which tasks finish. A task that raises a :class:`~
 job; any other exception is a bug and stops it.
 
 Every task runs with one numba thread. Every worker is set up once (:class:`WorkerSetup`): a numba cache
-folder of its own
-(concurrent ``cache=True`` writes from several processes corrupt a shared cache, numba #4807), seeded
-from and merged back into a per-machine cache under a file lock, so the kernels are compiled once per
-machine and code version, and loaded from the cache by every later worker; then the job's warm-up runs
-(compiles or loads every kernel the tasks will use) before the first task. Workers of the local cluster
+folder of its own (concurrent ``cache=True`` writes from several processes corrupt a shared cache, numba
+#4807), seeded from and merged back into a per-machine cache under a file lock, and from the kernels this
+installation's other processes cached beside the sources (the job's main process, the test suite's), so
+the kernels are compiled once per machine and code version, and loaded from the cache by every later
+worker; then the job's warm-up runs (compiles or loads every kernel the tasks will use) before the first
+task. Workers of the local cluster
 die with the process that started them (distributed's child processes watch a pipe to their parent).
 """
 
@@ -206,7 +207,8 @@ class WorkerSetup(WorkerPlugin):
 
     def setup(self, worker=None):
         """Point numba at a per-worker kernel cache and, with a warm-up function, run it once with that cache
-        seeded from (and given back to) this machine's shared cache.
+        seeded from (and given back to) this machine's shared cache and seeded from the kernels cached beside
+        the sources (:func:`_copy_source_caches`).
 
         ``worker``: the Dask worker (None when called outside a worker: the cache goes under the current
         directory).
