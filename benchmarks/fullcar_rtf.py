@@ -41,7 +41,7 @@ import os
 import statistics
 import time
 
-from fullcar_bullet import run_manoeuvre, runner
+from fullcar_bullet import bullet_api, run_manoeuvre, runner
 from fullcar_bullet._bullet import pb
 from fullcar_bullet.sim import VanSim
 from lumped.vehicle.description import load_vehicle
@@ -51,13 +51,17 @@ TARGET_LOOP = 2.5
 TARGET_WHOLE = 3.5
 
 
-def timed_run(vehicle, suspension, dt: float, bare: VanSim, reference: bool = False, inner: bool = False) -> dict:
+def timed_run(vehicle, suspension, dt: float, bare: VanSim, reference: bool = False, inner: bool = False,
+              python_loop: bool = False) -> dict:
     """One DLC with the bare steps interleaved: simulated time [s], wall time of the run without the bare
     steps [s], time inside ``VanSim.advance`` [s], time of the bare steps [s] and the per-block ratios, and
     the same in CPU time of the thread [s]; ``reference`` runs the reference step (see the module doc);
-    ``inner`` also times Bullet's step inside the run (a timer around each call, which itself costs a few
-    per cent of the step loop, so the headline runs go without it). ``vehicle``: the vehicle;
-    ``suspension``: the set; ``dt``: physics step [s]; ``bare``: the van whose bare steps are timed."""
+    ``python_loop`` the fast step through pybullet's Python functions (the path where its C API's client
+    handle is not found, ``fullcar_bullet.bullet_api``); ``inner`` also times Bullet's step inside the run (a
+    timer around each Python ``stepSimulation`` call, which itself costs a few per cent of the step loop, so
+    the headline runs go without it; the compiled blocks on the C API have no such call, so it goes with
+    ``python_loop``). ``vehicle``: the vehicle; ``suspension``: the set; ``dt``: physics step [s]; ``bare``:
+    the van whose bare steps are timed."""
     spent, bare_t, ratios, inside = [0.0], [0.0], [], [0.0]
     spent_cpu, bare_cpu = [0.0], [0.0]
     original = VanSim.advance
@@ -83,6 +87,9 @@ def timed_run(vehicle, suspension, dt: float, bare: VanSim, reference: bool = Fa
         ratios.append((t1 - t0) / (t2 - t1))
 
     VanSim.advance = advance
+    direct_client = bullet_api.direct_client
+    if python_loop:
+        bullet_api.direct_client = lambda *args: None
     if inner:
         pb.stepSimulation = timed_step
     sim_of = runner._Context.sim
@@ -93,6 +100,14 @@ def timed_run(vehicle, suspension, dt: float, bare: VanSim, reference: bool = Fa
                           rays_per_wheel=self.m["simulation"]["rays_per_wheel"], reference_step=True, **kw)
 
         runner._Context.sim = reference_sim
+    direct = []
+    original_sim = VanSim.__init__
+
+    def init(self, *a, **kw):
+        original_sim(self, *a, **kw)
+        direct.append(self._const.direct is not None)
+
+    VanSim.__init__ = init
     try:
         c0, t0 = cpu(), perf()
         rec = run_manoeuvre("iso3888_1_dlc", suspension, vehicle=vehicle, dt=dt)
@@ -100,9 +115,12 @@ def timed_run(vehicle, suspension, dt: float, bare: VanSim, reference: bool = Fa
         wall_cpu = cpu() - c0 - bare_cpu[0]
     finally:
         VanSim.advance = original
+        VanSim.__init__ = original_sim
+        bullet_api.direct_client = direct_client
         pb.stepSimulation = step
         runner._Context.sim = sim_of
-    return {"sim": float(rec.t[-1] - rec.t[0]), "wall": wall, "loop": spent[0], "bare": bare_t[0],
+    return {"direct": bool(direct) and all(direct), "sim": float(rec.t[-1] - rec.t[0]), "wall": wall, "loop": spent[0],
+            "bare": bare_t[0],
             "inner": inside[0], "block_ratio": statistics.median(ratios), "wall_cpu": wall_cpu,
             "loop_cpu": spent_cpu[0], "bare_cpu": bare_cpu[0]}
 
@@ -206,7 +224,8 @@ def main(argv=None) -> None:
     try:
         timed_run(vehicle, suspension, args.dt, bare)  # warm-up (imports, kernels from the cache)
         runs = [timed_run(vehicle, suspension, args.dt, bare) for _ in range(args.runs)]
-        split = timed_run(vehicle, suspension, args.dt, bare, inner=True)
+        py_runs = [timed_run(vehicle, suspension, args.dt, bare, python_loop=True) for _ in range(args.runs)]
+        split = timed_run(vehicle, suspension, args.dt, bare, inner=True, python_loop=True)
         if args.reference:
             timed_run(vehicle, suspension, args.dt, bare, reference=True)  # warm-up of the rays' kernel
             ref = [timed_run(vehicle, suspension, args.dt, bare, reference=True, inner=True) for _ in range(args.runs)]
@@ -223,13 +242,22 @@ def main(argv=None) -> None:
           f"target <= {TARGET_LOOP}: {'met' if loop <= TARGET_LOOP else 'NOT met'})")
     print(f"  whole run_manoeuvre / bare         {whole:5.2f}  (target <= {TARGET_WHOLE}: "
           f"{'met' if whole <= TARGET_WHOLE else 'NOT met'})")
-    split_loop = split["loop"] / split["bare"]
-    print(f"  of the step loop (one more run, with a timer around each stepSimulation: {split_loop:5.2f} x bare): "
-          f"Bullet's step in the run {inner:5.2f} x bare, the rest {split_loop - inner:5.2f} x bare")
     loop_cpu = statistics.median(r["loop_cpu"] / r["bare_cpu"] for r in runs)
     whole_cpu = statistics.median(r["wall_cpu"] / r["bare_cpu"] for r in runs)
     print(f"  the same in CPU time of the thread (not slowed by a neighbour taking the core): step loop / bare "
           f"{loop_cpu:5.2f}, whole run / bare {whole_cpu:5.2f}")
+    if all(r["direct"] for r in runs):
+        print("  (the blocks compiled on pybullet's C API, fullcar_bullet.bullet_api)")
+    else:
+        print("  (the C API's client handle was NOT found: the Python loop ran)")
+    py = {k: statistics.median(r[k] / r[base] for r in py_runs)
+          for k, base in (("loop", "bare"), ("wall", "bare"), ("loop_cpu", "bare_cpu"), ("wall_cpu", "bare_cpu"))}
+    print(f"  the Python loop of pybullet calls (where the handle is not found), same process: step loop / bare "
+          f"{py['loop']:5.2f} (CPU {py['loop_cpu']:5.2f}), whole run / bare {py['wall']:5.2f} "
+          f"(CPU {py['wall_cpu']:5.2f})")
+    split_loop = split["loop"] / split["bare"]
+    print(f"  of its step loop (one more run, with a timer around each stepSimulation: {split_loop:5.2f} x bare): "
+          f"Bullet's step in the run {inner:5.2f} x bare, the rest {split_loop - inner:5.2f} x bare")
     for name, key in (("whole run_manoeuvre", "wall"), ("step loop", "loop"), ("bare stepSimulation", "bare")):
         print(f"  {name:22s} RTF {med['sim'] / med[key]:6.1f}  ({1e6 * med[key] / steps:6.1f} us/step)")
     if args.reference:

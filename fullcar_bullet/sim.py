@@ -75,7 +75,7 @@ from types import SimpleNamespace
 
 import numpy as np
 
-from fullcar_bullet import world
+from fullcar_bullet import bullet_api, world
 from fullcar_bullet._bullet import pb
 from fullcar_bullet.kernels import (
     C_K,
@@ -152,6 +152,7 @@ SLAB_HALF_WIDTH = 60.0
 # (kernels.OUT_FZ .. OUT_SUM_FY: Fz, Fx, Fy, Mz, clearance, travel, the sums of the tyres' world Gx, Gy).
 ROW_T, ROW_POS, ROW_ORN, ROW_VEL, ROW_OMG, ROW_JOINTS, ROW_AERO, ROW_OUT = 0, 1, 4, 8, 11, 14, 25, 27
 ROW_SIZE = ROW_OUT + OUT_SUM_FY + 1
+assert ROW_OUT == bullet_api.SAMPLE_HEAD  # the compiled block (bullet_api.van_block) writes the same rows
 ROW_BYTES, OUT_AT = 8 * ROW_SIZE, 8 * ROW_OUT  # a row's bytes, and where the outputs start
 
 
@@ -523,9 +524,15 @@ class VanSim:
                                         _steered_inertia(links, "rear_yaw")),
                               (STEER_MOTOR_FORCE, STEER_MOTOR_FORCE, REAR_STEER_MOTOR_FORCE), self.aligning_torque,
                               rg.half_track, geo.front.tilt, self.reference_step)
+        state_j = self.susp_j + self.spin_j + self.steer_j + [self.rear_steer_j]
+        # the fast step's blocks compiled whole on pybullet's C API (fullcar_bullet.bullet_api), where its client
+        # handle is found and checks; else (and for rays or the reference step) the Python loop
+        direct = None if ray_cast or self.reference_step else bullet_api.direct_client(self.cid, self.body, state_j)
         return SimpleNamespace(
+            direct=direct, index=bullet_api.joint_indices(self.cid, self.body, state_j), scratch=np.zeros(9),
+            addresses=np.zeros(2, dtype=np.int64), no_rows=np.zeros((1, ROW_SIZE)),
             ray_cast=ray_cast, ground=gnd, grid=grid, ray_offsets=offsets, packed=packed, kinematics=kin,
-            state_j=self.susp_j + self.spin_j + self.steer_j + [self.rear_steer_j], torque_j=self.torque_j,
+            state_j=state_j, torque_j=self.torque_j,
             wheel_l=self.wheel_l, spin_j=self.spin_j, steer=steer,
             reference=self.reference_step, motor_j=self.steer_j + [self.rear_steer_j] + self.spin_j,
             steer_state_j=self.steer_j + [self.rear_steer_j, self.susp_j[3]],
@@ -621,7 +628,9 @@ class VanSim:
         aero_f, aero_p = self.aero_force, self.aero_point
         gv = (0.0, 0.0, 0.0, 0.0) if ground_velocity is None else ground_velocity
         work[W_DRIVE:W_SIZE] = (*[f * d for f in c.drive_share], *gv, *aero_f, *aero_p)
-        if c.ray_cast or c.reference:
+        if c.direct is not None:
+            self._advance_direct(n)
+        elif c.ray_cast or c.reference:
             self._advance_general(n)
         else:
             # --- the hot loop: locals only, positional pybullet arguments (engine notes 3.3) ----------------
@@ -669,6 +678,29 @@ class VanSim:
             self.last_force = (o[OUT_SUM_FX] + aero_f[0], o[OUT_SUM_FY] + aero_f[1])
             if self.samples is not None and self.steps % self.samples.every == 0:
                 self._sample_now()
+
+    def _advance_direct(self, n: int):
+        """``n`` steps of :meth:`advance` in one compiled call on pybullet's C API
+        (:func:`fullcar_bullet.bullet_api.van_block`: the Python loop's calls, in its order), with the block's
+        controls already set; the samples of record_samples written into their rows by the same call."""
+        c, s = self._const, self.samples
+        s0, _, every, due = self._sampling()
+        if s is None:
+            rows, row = c.no_rows, 0
+        else:
+            while s.capacity < s.n + n // every + 1:
+                s.grow()
+            rows, row = s.rows, s.n
+        sm, fn = c.direct
+        code, done, row = bullet_api.van_block(fn, sm, self.body, pb.TORQUE_CONTROL, pb.WORLD_FRAME, c.index, c.packed,
+                                               c.grid, self._work, n, c.scratch, c.addresses, rows, row, every, due,
+                                               s0, self.dt)
+        if s is not None:
+            s.n = row
+        if code != bullet_api.OK:
+            self.steps += done
+            self.t = self.steps * self.dt
+            raise pb.error("the state query failed" if code == bullet_api.STATE_FAILED else "stepSimulation failed")
 
     def _sampling(self):
         """(steps so far, the sample writer, steps per sample, the step of the block at which the next

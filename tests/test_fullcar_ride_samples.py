@@ -9,7 +9,7 @@ import math
 import numpy as np
 import pytest
 
-from fullcar_bullet import run_manoeuvre
+from fullcar_bullet import bullet_api, run_manoeuvre
 from fullcar_bullet._bullet import pb
 from fullcar_bullet.kernels import OUT_CLEAR, OUT_FX, OUT_FY, OUT_FZ, OUT_SUM_FX, OUT_SUM_FY, OUT_TRAVEL
 from fullcar_bullet.manoeuvres import load_manoeuvre
@@ -33,7 +33,9 @@ def _short_ride():
 
 @pytest.fixture(scope="module")
 def ride_and_reference(vehicle):
-    """A 4 s ride, and measure() of its van after every stepSimulation at the sample instants."""
+    """A 4 s ride, and measure() of its van after every stepSimulation at the sample instants (on the Python
+    step loop, whose stepSimulation calls can be watched; the compiled one on pybullet's C API gives the same
+    run bit for bit, tests/test_fullcar_step.py)."""
     mp = pytest.MonkeyPatch()
     box, ref = {}, []
     step, record = pb.stepSimulation, VanSim.record_samples
@@ -65,6 +67,7 @@ def ride_and_reference(vehicle):
 
     mp.setattr(VanSim, "record_samples", record_samples)
     mp.setattr(pb, "stepSimulation", stepped)
+    mp.setattr(bullet_api, "direct_client", lambda *args: None)
     try:
         m = _short_ride()
         rec = run_manoeuvre(m, SuspensionSet(), vehicle=vehicle)

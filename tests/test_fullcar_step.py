@@ -380,3 +380,74 @@ def test_fast_step_gives_the_ride_metrics_of_the_reference_step(vehicle, monkeyp
             assert fast.summary[key] == pytest.approx(value, rel=0.01, abs=1e-9), key
             compared += 1
     assert compared >= 5
+
+
+def _both_loops(monkeypatch, *args, **kwargs):
+    """The run of ``run_manoeuvre(*args, **kwargs)`` with the blocks compiled on pybullet's C API
+    (fullcar_bullet.bullet_api), checked to be the path taken, and with the Python step loop."""
+    from fullcar_bullet import bullet_api, run_manoeuvre
+
+    sim = VanSim(load_vehicle(), LINEAR, 1e-3)
+    found = sim._const.direct is not None
+    sim.close()
+    if not found:
+        pytest.skip("pybullet's client handle is not found in this build (the Python loop runs)")
+    taken = []
+    original = bullet_api.van_block
+
+    def van_block(*a):
+        taken.append(a[9])
+        return original(*a)
+
+    monkeypatch.setattr(bullet_api, "van_block", van_block)
+    direct = run_manoeuvre(*args, **kwargs)
+    assert sum(taken) > 1000  # the steps went through the compiled block
+    monkeypatch.setattr(bullet_api, "direct_client", lambda *a: None)
+    return direct, run_manoeuvre(*args, **kwargs)
+
+
+def _assert_same_record(a, b):
+    np.testing.assert_array_equal(a.t, b.t)
+    for name in b.signals:
+        np.testing.assert_array_equal(a[name], b[name], err_msg=name)
+    np.testing.assert_array_equal(a.body_pose, b.body_pose)
+    np.testing.assert_array_equal(a.wheel_poses, b.wheel_poses)
+    assert a.summary == b.summary
+
+
+def test_the_c_api_block_runs_the_lane_change_as_the_python_loop(vehicle, monkeypatch):
+    """The ISO 3888-1 lane change with each control block compiled whole on pybullet's C API (one state query
+    a step, no Python objects) and with the Python loop of pybullet calls: the same commands in the same
+    order, so every channel and the summary bit-identical."""
+    direct, loop = _both_loops(monkeypatch, "iso3888_1_dlc", LINEAR, vehicle=vehicle)
+    assert direct.summary["passed"]
+    _assert_same_record(direct, loop)
+
+
+def test_the_c_api_block_samples_the_ride_as_the_python_loop(vehicle, monkeypatch):
+    """A short ride (heightfield, five points per wheel, the 500 Hz samples written inside the compiled
+    block) the two ways: bit-identical records and ride metrics."""
+    direct, loop = _both_loops(monkeypatch, "ride_iso8608", NONLINEAR, vehicle=vehicle, shorten=0.15)
+    assert direct.t.size > 1000
+    _assert_same_record(direct, loop)
+
+
+def test_the_c_client_handle_is_checked(vehicle):
+    """direct_client answers None for a client id that is not connected or out of range, and for a body whose
+    state does not match (the handle is only used once pybullet's own queries agree with it)."""
+    from fullcar_bullet import bullet_api
+
+    sim = VanSim(vehicle, LINEAR, 1e-3)
+    try:
+        if sim._const.direct is None:
+            pytest.skip("pybullet's client handle is not found in this build (the Python loop runs)")
+        assert bullet_api.direct_client(-1, sim.body, sim._const.state_j) is None
+        assert bullet_api.direct_client(bullet_api.MAX_PHYSICS_CLIENTS, sim.body, sim._const.state_j) is None
+        assert bullet_api.direct_client(1000, sim.body, sim._const.state_j) is None  # not connected
+        other = pb.connect(pb.DIRECT)
+        try:  # a client with no such body
+            assert bullet_api.direct_client(other, sim.body, sim._const.state_j) is None
+        finally:
+            pb.disconnect(physicsClientId=other)
+    finally:
+        sim.close()
