@@ -828,13 +828,21 @@ def carrier_states(kin, bp, bo, bv, bw, q_fl, v_fl, q_fr, v_fr, q_h, v_h, psi, v
 
 
 @njit(cache=True, inline="always")
-def _wheel_frame(out, k, i, wheel, spin):
-    """out[k, i] = wheel ``i``'s centre [m] and orientation (its carrier's turned by ``spin`` [rad] about y)."""
+def _wheel_pose(wheel, spin):
+    """(x, y, z [m], qx, qy, qz, qw) of a wheel: its carrier's centre, and orientation turned by ``spin`` [rad]
+    about y."""
     c, o = wheel[0], wheel[1]
     h = 0.5 * spin
     q = _qmul(o, (0.0, math.sin(h), 0.0, math.cos(h)))
-    out[k, i, 0], out[k, i, 1], out[k, i, 2] = c
-    out[k, i, 3], out[k, i, 4], out[k, i, 5], out[k, i, 6] = q
+    return c[0], c[1], c[2], q[0], q[1], q[2], q[3]
+
+
+@njit(cache=True, inline="always")
+def _wheel_frame(out, k, i, wheel, spin):
+    """out[k, i] = wheel ``i``'s centre [m] and orientation (its carrier's turned by ``spin`` [rad] about y)."""
+    p = _wheel_pose(wheel, spin)
+    for m in range(7):
+        out[k, i, m] = p[m]
 
 
 @njit(cache=True)
@@ -854,6 +862,20 @@ def wheel_frames(kin, base, joints, out):
         _wheel_frame(out, k, 1, fr, q[5])
         _wheel_frame(out, k, 2, rl, q[6])
         _wheel_frame(out, k, 3, rr, q[7])
+
+
+@njit(cache=True)
+def wheel_poses(kin, pos, orn, joints):
+    """The four wheels' link frames FL, FR, RL, RR, each (x, y, z [m], qx, qy, qz, qw), of one state: what
+    :func:`wheel_frames` gives for many, from the base's position ``pos`` [m] and quaternion ``orn`` and the
+    joint positions ``joints`` (``getJointStates`` of VanSim's ``state_j``, as pybullet returns them: the
+    struts and rear heave [m], the rear axle's roll, the spins, the steering [rad] first in each entry).
+    ``kin``: :func:`pack_kinematics`."""
+    zero = (0.0, 0.0, 0.0)
+    fl, fr, rl, rr = carrier_states(kin, pos, orn, zero, zero, joints[0][0], 0.0, joints[1][0], 0.0, joints[2][0], 0.0,
+                                    joints[3][0], 0.0, joints[8][0], 0.0, joints[9][0], 0.0, joints[10][0], 0.0)
+    return (_wheel_pose(fl, joints[4][0]), _wheel_pose(fr, joints[5][0]), _wheel_pose(rl, joints[6][0]),
+            _wheel_pose(rr, joints[7][0]))
 
 
 # The fast step's constants in one array (pack_step: a header of the parts' start indices, then the tyre,
@@ -945,6 +967,16 @@ def van_step_entry(n_rays: int):
     sig = _STATES + (types.UniTuple(hit, 4 * n_rays),) + _TAIL
     van_step.compile(sig)
     return van_step.overloads[sig].entry_point
+
+
+@lru_cache(maxsize=1)
+def wheel_poses_entry():
+    """The compiled :func:`wheel_poses` as its bare entry point (see :func:`van_step_entry`): the kinematics
+    array, the base's position and quaternion, and ``getJointStates``' result for the eleven joints."""
+    joint = types.Tuple((_F8, _F8, types.UniTuple(_F8, 6), _F8))
+    sig = (_ARR, _V3, _V4, types.UniTuple(joint, 11))
+    wheel_poses.compile(sig)
+    return wheel_poses.overloads[sig].entry_point
 
 
 @lru_cache(maxsize=1)

@@ -111,6 +111,7 @@ from fullcar_bullet.kernels import (
     van_step_base_entry,
     van_step_entry,
     wheel_frames,
+    wheel_poses_entry,
 )
 from fullcar_bullet.model import (
     REAR_STEER_JOINT,
@@ -539,6 +540,7 @@ class VanSim:
             roll_steer=(v.front.roll_steer, v.rear.roll_steer), track_front=v.geometry.track_front,
             van=van, leg_f=leg_f, leg_r=leg_r,
             van_step=van_step_entry(self.rays_per_wheel) if ray_cast else van_step_base_entry(),
+            wheel_poses=wheel_poses_entry(),
             tyre_params=tp, sides=sides, mz_on=self.aligning_torque,
             brake_share=[0.5 * fb * rr[0], 0.5 * fb * rr[1], 0.5 * (1.0 - fb) * rr[2], 0.5 * (1.0 - fb) * rr[3]],
             drive_share=[0.5 * rr[i] if i in driven else 0.0 for i in range(4)],
@@ -851,7 +853,7 @@ class VanSim:
         return roll, pitch, yaw, p, q
 
     def measure(self) -> Measurement:
-        """The state after the last step (four pybullet queries; call it at the sample rate)."""
+        """The state after the last step (three pybullet queries; call it at the sample rate)."""
         cid, body = self.cid, self.body
         pos, orn = pb.getBasePositionAndOrientation(body, cid)
         vel, omg = pb.getBaseVelocity(body, cid)
@@ -860,8 +862,9 @@ class VanSim:
         js = pb.getJointStates(body, self._const.state_j, cid)
         # what set_controls and the next advance read at this step (the same state: no extra queries)
         self._measured = (self.steps, pos, orn, vel, omg, js)
-        (_, _, _, _, c0, q0), (_, _, _, _, c1, q1), (_, _, _, _, c2, q2), (_, _, _, _, c3, q3) = pb.getLinkStates(
-            body, self.wheel_l, 0, 1, cid)
+        # the wheels' frames from the base and the joints, as the in-loop samples get them (kernels.wheel_frames):
+        # exact where getLinkStates' come rounded to float32, and one pybullet call fewer
+        wheel_poses = self._const.wheel_poses(self._const.kinematics, pos, orn, js)
         fx, fy = self.last_force
         cy, sy = math.cos(yaw), math.sin(yaw)
         m = self.total_mass
@@ -873,7 +876,7 @@ class VanSim:
             Fz=fz, Fx=tuple(self.last_Fx), Fy=tuple(self.last_Fy), travel=tuple(self.last_travel),
             wheel_lift=(0.0 if f0 > 0.0 else 1.0, 0.0 if f1 > 0.0 else 1.0, 0.0 if f2 > 0.0 else 1.0,
                         0.0 if f3 > 0.0 else 1.0),
-            clearance=tuple(self.last_clearance), wheel_poses=(c0 + q0, c1 + q1, c2 + q2, c3 + q3),
+            clearance=tuple(self.last_clearance), wheel_poses=wheel_poses,
             rear_steer=js[10][0])
 
     # ------------------------------------------------------------------------------------------------

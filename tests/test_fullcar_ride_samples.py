@@ -96,13 +96,9 @@ def test_the_ride_samples_are_measure_at_the_same_instants(ride_and_reference, v
         b = expected.signals[name] if name in expected.signals else getattr(expected, name)
         scale = max(1.0, float(np.max(np.abs(b))))
         assert np.max(np.abs(a - b)) <= 1e-12 * scale, name
-    # the wheels' frames follow from the base and the joints (kernels.wheel_frames) in double precision;
-    # getLinkStates' link frames, which measure() reads, come rounded to float32, and a quaternion's sign is
-    # Bullet's choice
-    a, b = rec.wheel_poses, expected.wheel_poses
-    assert np.all(np.abs(a[..., :3] - b[..., :3]) <= 2.0 ** -23 * np.abs(b[..., :3]) + 1e-9)
-    sign = np.sign(np.sum(a[..., 3:] * b[..., 3:], axis=-1))[..., None]
-    assert np.max(np.abs(a[..., 3:] - sign * b[..., 3:])) < 1e-6  # float32 round-off of a unit quaternion
+    # the wheels' frames follow from the base and the joints the same way in both (kernels.wheel_frames for
+    # the samples, kernels.wheel_poses in measure())
+    np.testing.assert_array_equal(rec.wheel_poses, expected.wheel_poses)
     metrics = evaluate_ride(expected, vehicle, ride_stretch(m))
     assert len(metrics) > 30
     for key, value in metrics.items():

@@ -240,7 +240,7 @@ def test_wheel_states_from_the_base_are_pybullets_link_states(vehicle):
     of getLinkStates) against pybullet's own forward kinematics, on recorded states of a steered, braked van
     rolling over a heightfield (struts, rear heave, roll and roll steer all moving): the wheel centres and
     their velocities, and the wheels' orientations and angular velocities (the carrier's with the spin about
-    its y axis), to round-off."""
+    its y axis), to round-off; so are measure()'s wheel poses."""
     field = 0.03 * np.sin(1.1 * (-5.0 + 0.05 * np.arange(500)))[:, None] * np.linspace(-1.0, 1.0, 25)[None, :]
     sim = VanSim(vehicle, NONLINEAR, 1e-3, ground=Ground(world.HeightfieldSpec(x0=-5.0, y0=-3.0, dx=0.05, dy=0.25,
                                                                               h=field)), speed=12.0)
@@ -264,6 +264,13 @@ def test_wheel_states_from_the_base_are_pybullets_link_states(vehicle):
                        np.max(np.abs(np.subtract(v, ls[i][6]))),
                        np.max(np.abs(np.add(w, np.multiply(phid, axis)) - ls[i][7]))]
                 worst = np.maximum(worst, err)
+            # measure()'s wheel poses (kernels.wheel_poses) are these frames (the wheels' centres of mass are on
+            # their link origins; ls' link frames themselves come rounded to float32)
+            for i, pose in enumerate(sim.measure().wheel_poses):
+                link = np.array(ls[i][0] + ls[i][1])
+                err = [np.max(np.abs(np.subtract(pose[:3], link[:3]))),
+                       min(np.max(np.abs(np.subtract(pose[3:], link[3:]))), np.max(np.abs(np.add(pose[3:], link[3:]))))]
+                worst[:2] = np.maximum(worst[:2], err)
             moved = np.maximum(moved, np.abs([j[0] for j in js]))
         assert np.all(worst < [1e-13, 1e-13, 1e-12, 1e-11]), worst  # [m], [-], [m/s], [rad/s]
         assert np.all(moved[[0, 1, 2, 3, 8, 9, 10]] > 1e-4), moved  # every joint of the chains was exercised
