@@ -33,7 +33,7 @@ from numba import njit, types
 from numba.extending import intrinsic
 
 from fullcar_bullet._bullet import pb
-from fullcar_bullet.kernels import OUT_SIZE, W_AERO_F, W_OUT, van_step_base
+from fullcar_bullet.kernels import OUT_SIZE, W_AERO_F, W_OUT, _wheel_pose, carrier_states, van_step_base
 
 # pybullet's status codes (examples/SharedMemory/SharedMemoryPublic.h, EnumSharedMemoryServerStatus); the
 # first is checked against the running build by direct_client
@@ -290,3 +290,45 @@ def van_block(fn, sm, body, torque_mode, world_frame, index, packed, grid, work,
         if _status_type(fn[F_STATUS_TYPE], (status,)) != STEP_COMPLETED:
             return STEP_FAILED, j, row
     return OK, n, row
+
+
+# read_state's layout: the base's position, quaternion, velocity and angular velocity, the joints' positions
+# and rates, the wheels' poses
+(S_POS, S_ORN, S_VEL, S_OMG, S_Q, S_U, S_WHEELS, S_SIZE) = (0, 3, 7, 10, 13, 24, 35, 63)
+
+
+@njit(cache=True)
+def read_state(fn, sm, body, index, kin, ptrs, buf):
+    """One state query through pybullet's C API: fills ``buf`` (``S_*``) with the base's position [m],
+    quaternion (x, y, z, w), velocity [m/s] and angular velocity [rad/s] (world frame), the eleven state
+    joints' positions and rates (``VanSim``'s ``state_j``: [m, rad], [m/s, rad/s]), and the wheels' poses FL,
+    FR, RL, RR (x, y, z [m], qx, qy, qz, qw; :func:`fullcar_bullet.kernels.wheel_poses`' arithmetic). What
+    ``getBasePositionAndOrientation``, ``getBaseVelocity`` and ``getJointStates`` give, in one query. Returns
+    OK or STATE_FAILED.
+
+    ``fn``, ``sm``, ``body``, ``index``, ``ptrs``: as in :func:`van_block`; ``kin``: the kinematics
+    (:func:`fullcar_bullet.kernels.pack_kinematics`); ``buf``: ``S_SIZE`` floats.
+    """
+    p_addr = np.int64(ptrs.ctypes.data)
+    status = _submit(fn[F_SUBMIT], (sm, _state_init(fn[F_STATE_INIT], (sm, body))))
+    if _status_type(fn[F_STATUS_TYPE], (status,)) != STATE_COMPLETED:
+        return STATE_FAILED
+    _actual_state(fn[F_ACTUAL_STATE], (status, 0, 0, 0, 0, p_addr, p_addr + 8, 0))
+    qa, ua = ptrs[0], ptrs[1]
+    for k in range(7):
+        buf[S_POS + k] = _load(qa, k)
+    for k in range(6):
+        buf[S_VEL + k] = _load(ua, k)
+    qi, ui = index[0], index[1]
+    for k in range(11):
+        buf[S_Q + k] = _load(qa, qi[k])
+        buf[S_U + k] = _load(ua, ui[k])
+    q = buf[S_Q:S_Q + 11]
+    zero = (0.0, 0.0, 0.0)
+    wheels = carrier_states(kin, (buf[0], buf[1], buf[2]), (buf[3], buf[4], buf[5], buf[6]), zero, zero, q[0], 0.0,
+                            q[1], 0.0, q[2], 0.0, q[3], 0.0, q[8], 0.0, q[9], 0.0, q[10], 0.0)
+    for i in range(4):
+        pose = _wheel_pose(wheels[i], q[4 + i])
+        for m in range(7):
+            buf[S_WHEELS + 7 * i + m] = pose[m]
+    return OK

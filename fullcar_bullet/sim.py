@@ -531,7 +531,7 @@ class VanSim:
         direct = None if ray_cast or self.reference_step else bullet_api.direct_client(self.cid, self.body, state_j)
         return SimpleNamespace(
             direct=direct, index=bullet_api.joint_indices(self.cid, self.body, state_j), scratch=np.zeros(9),
-            addresses=np.zeros(2, dtype=np.int64), no_rows=np.zeros((1, ROW_SIZE)),
+            addresses=np.zeros(2, dtype=np.int64), no_rows=np.zeros((1, ROW_SIZE)), state=np.zeros(bullet_api.S_SIZE),
             ray_cast=ray_cast, ground=gnd, grid=grid, ray_offsets=offsets, packed=packed, kinematics=kin,
             state_j=state_j, torque_j=self.torque_j,
             wheel_l=self.wheel_l, spin_j=self.spin_j, steer=steer,
@@ -540,7 +540,7 @@ class VanSim:
             roll_steer=(v.front.roll_steer, v.rear.roll_steer), track_front=v.geometry.track_front,
             van=van, leg_f=leg_f, leg_r=leg_r,
             van_step=van_step_entry(self.rays_per_wheel) if ray_cast else van_step_base_entry(),
-            wheel_poses=wheel_poses_entry(),
+            wheel_poses=None if direct is not None else wheel_poses_entry(),  # the fallback's (VanSim._state)
             tyre_params=tp, sides=sides, mz_on=self.aligning_torque,
             brake_share=[0.5 * fb * rr[0], 0.5 * fb * rr[1], 0.5 * (1.0 - fb) * rr[2], 0.5 * (1.0 - fb) * rr[3]],
             drive_share=[0.5 * rr[i] if i in driven else 0.0 for i in range(4)],
@@ -852,19 +852,35 @@ class VanSim:
         self._check_plausible(t, pos, vel, (p, q, omg[2]), pitch)
         return roll, pitch, yaw, p, q
 
-    def measure(self) -> Measurement:
-        """The state after the last step (three pybullet queries; call it at the sample rate)."""
+    def _state(self):
+        """(position [m], quaternion, velocity [m/s], angular velocity [rad/s] of the base, the joint states of
+        ``state_j`` (position and rate first in each), the wheels' poses (x, y, z [m], qx, qy, qz, qw) FL, FR,
+        RL, RR) now: one state query through pybullet's C API (fullcar_bullet.bullet_api.read_state), else
+        pybullet's three queries. The wheels' frames follow from the base and the joints, as the in-loop samples
+        get them (kernels.wheel_frames): exact where getLinkStates' come rounded to float32."""
+        c = self._const
+        if c.direct is not None:
+            sm, fn = c.direct
+            if bullet_api.read_state(fn, sm, self.body, c.index, c.kinematics, c.addresses, c.state) != bullet_api.OK:
+                raise pb.error("the state query failed")
+            v = c.state.tolist()
+            w = bullet_api.S_WHEELS
+            return (tuple(v[0:3]), tuple(v[3:7]), tuple(v[7:10]), tuple(v[10:13]), tuple(zip(v[13:24], v[24:35])),
+                    (tuple(v[w:w + 7]), tuple(v[w + 7:w + 14]), tuple(v[w + 14:w + 21]), tuple(v[w + 21:w + 28])))
         cid, body = self.cid, self.body
         pos, orn = pb.getBasePositionAndOrientation(body, cid)
         vel, omg = pb.getBaseVelocity(body, cid)
+        js = pb.getJointStates(body, c.state_j, cid)
+        return pos, orn, vel, omg, js, c.wheel_poses(c.kinematics, pos, orn, js)
+
+    def measure(self) -> Measurement:
+        """The state after the last step (one state query on pybullet's C API, else three pybullet queries;
+        call it at the sample rate)."""
+        pos, orn, vel, omg, js, wheel_poses = self._state()
         roll, pitch, yaw, p, q = self._checked_state(self.t, pos, orn, vel, omg)
         r = omg[2]  # yaw velocity about the vertical (ISO 8855 intermediate axes); p, q about the body axes
-        js = pb.getJointStates(body, self._const.state_j, cid)
         # what set_controls and the next advance read at this step (the same state: no extra queries)
         self._measured = (self.steps, pos, orn, vel, omg, js)
-        # the wheels' frames from the base and the joints, as the in-loop samples get them (kernels.wheel_frames):
-        # exact where getLinkStates' come rounded to float32, and one pybullet call fewer
-        wheel_poses = self._const.wheel_poses(self._const.kinematics, pos, orn, js)
         fx, fy = self.last_force
         cy, sy = math.cos(yaw), math.sin(yaw)
         m = self.total_mass
@@ -916,10 +932,7 @@ class VanSim:
     def _sample_now(self) -> None:
         """Sample the present state (the start, or a block's end) and check that it is finite; keep its queries as
         measure() does, for set_controls and the next block's first step."""
-        cid, body = self.cid, self.body
-        pos, orn = pb.getBasePositionAndOrientation(body, cid)
-        vel, omg = pb.getBaseVelocity(body, cid)
-        js = pb.getJointStates(body, self._const.state_j, cid)
+        pos, orn, vel, omg, js, _ = self._state()
         self._sample(self.steps, js, pos, orn, vel, omg)
         # what the driver reads is finite; the guard itself runs on every sample when they are taken
         if not math.isfinite(sum(pos) + sum(orn) + sum(vel) + sum(omg)):
