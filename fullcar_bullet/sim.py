@@ -1,8 +1,13 @@
 """The full-vehicle simulation: the van's multibody model in pybullet with suspension and tyre forces
 computed every step in one compiled call.
 
-One step (``VanSim.advance``) makes six pybullet calls besides ``stepSimulation``, because pybullet's cost
-is per call (each query copies the whole body state, and each joint named costs its joint record):
+A control block of steps (``VanSim.advance``) runs as one compiled call on pybullet's own C API
+(:func:`fullcar_bullet.bullet_api.van_block`), because most of a pybullet call's cost is the Python function
+around it (each query copies the whole body state and builds Python objects, each joint named costs its
+joint record): per step one state query, the compiled forces, the joint torques, the base force and torque,
+and ``stepSimulation``. Where the C API's client handle is not found (``bullet_api.direct_client``), the same
+step runs as a Python loop of six pybullet calls besides ``stepSimulation``, the same commands in the same
+order and so bit-identical:
 
 1. ``getJointStates`` of the suspension, spin and steering joints, and the base's position, orientation and
    velocities (``getBasePositionAndOrientation``, ``getBaseVelocity``; together cheaper than the wheels'
@@ -32,11 +37,12 @@ is per call (each query copies the whole body state, and each joint named costs 
    which cost 0.3-0.5x a bare step; the brakes remain friction motors (velocity motors at zero speed with
    the brake torque as their limit, sent when a control block changes them), active only while braking.
 
-:meth:`VanSim.measure` reads the joints and the base at the sample rate, and the next block's first step
-uses what it read. :meth:`VanSim.record_samples` instead takes samples inside the loop from the states each
-step queries (a ride's 500 Hz), the wheels' frames computed from the base and the joints when they are
-taken. With the road looked up, nothing in Bullet touches the ground, so no ground body is built;
-``docs/performance.md`` has the measured costs of each call.
+:meth:`VanSim.measure` reads the joints and the base at the sample rate (one C API state query), with the
+wheels' frames from the base and the joints, and set_controls uses what it read.
+:meth:`VanSim.record_samples` instead takes samples inside the loop from the states each step queries (a
+ride's 500 Hz), the wheels' frames computed from the base and the joints when they are taken. With the road
+looked up, nothing in Bullet touches the ground, so no ground body is built; ``docs/performance.md`` has the
+measured costs of each call.
 
 ``reference_step=True`` runs the straightforward step the fast one is checked against: each tyre's force
 applied at its contact point and its aligning torque on the wheel, the steering by Bullet's velocity
