@@ -1,8 +1,13 @@
 """The full-vehicle simulation: the van's multibody model in pybullet with suspension and tyre forces
 computed every step in one compiled call.
 
-One step (``VanSim.advance``) makes six pybullet calls besides ``stepSimulation``, because pybullet's cost
-is per call (each query copies the whole body state, and each joint named costs its joint record):
+A control block of steps (``VanSim.advance``) runs as one compiled call on pybullet's own C API
+(:func:`fullcar_bullet.bullet_api.van_block`), because most of a pybullet call's cost is the Python function
+around it (each query copies the whole body state and builds Python objects, each joint named costs its
+joint record): per step one state query, the compiled forces, the joint torques, the base force and torque,
+and ``stepSimulation``. Where the C API's client handle is not found (``bullet_api.direct_client``), the same
+step runs as a Python loop of six pybullet calls besides ``stepSimulation``, the same commands in the same
+order and so bit-identical:
 
 1. ``getJointStates`` of the suspension, spin and steering joints, and the base's position, orientation and
    velocities (``getBasePositionAndOrientation``, ``getBaseVelocity``; together cheaper than the wheels'
@@ -32,11 +37,12 @@ is per call (each query copies the whole body state, and each joint named costs 
    which cost 0.3-0.5x a bare step; the brakes remain friction motors (velocity motors at zero speed with
    the brake torque as their limit, sent when a control block changes them), active only while braking.
 
-:meth:`VanSim.measure` reads the joints and the base at the sample rate, and the next block's first step
-uses what it read. :meth:`VanSim.record_samples` instead takes samples inside the loop from the states each
-step queries (a ride's 500 Hz), the wheels' frames computed from the base and the joints when they are
-taken. With the road looked up, nothing in Bullet touches the ground, so no ground body is built;
-``docs/performance.md`` has the measured costs of each call.
+:meth:`VanSim.measure` reads the joints and the base at the sample rate (one C API state query), with the
+wheels' frames from the base and the joints, and set_controls uses what it read.
+:meth:`VanSim.record_samples` instead takes samples inside the loop from the states each step queries (a
+ride's 500 Hz), the wheels' frames computed from the base and the joints when they are taken. With the road
+looked up, nothing in Bullet touches the ground, so no ground body is built; ``docs/performance.md`` has the
+measured costs of each call.
 
 ``reference_step=True`` runs the straightforward step the fast one is checked against: each tyre's force
 applied at its contact point and its aligning torque on the wheel, the steering by Bullet's velocity
@@ -75,7 +81,7 @@ from types import SimpleNamespace
 
 import numpy as np
 
-from fullcar_bullet import world
+from fullcar_bullet import bullet_api, world
 from fullcar_bullet._bullet import pb
 from fullcar_bullet.kernels import (
     C_K,
@@ -111,6 +117,7 @@ from fullcar_bullet.kernels import (
     van_step_base_entry,
     van_step_entry,
     wheel_frames,
+    wheel_poses_entry,
 )
 from fullcar_bullet.model import (
     REAR_STEER_JOINT,
@@ -152,6 +159,7 @@ SLAB_HALF_WIDTH = 60.0
 # (kernels.OUT_FZ .. OUT_SUM_FY: Fz, Fx, Fy, Mz, clearance, travel, the sums of the tyres' world Gx, Gy).
 ROW_T, ROW_POS, ROW_ORN, ROW_VEL, ROW_OMG, ROW_JOINTS, ROW_AERO, ROW_OUT = 0, 1, 4, 8, 11, 14, 25, 27
 ROW_SIZE = ROW_OUT + OUT_SUM_FY + 1
+assert ROW_OUT == bullet_api.SAMPLE_HEAD  # the compiled block (bullet_api.van_block) writes the same rows
 ROW_BYTES, OUT_AT = 8 * ROW_SIZE, 8 * ROW_OUT  # a row's bytes, and where the outputs start
 
 
@@ -523,15 +531,22 @@ class VanSim:
                                         _steered_inertia(links, "rear_yaw")),
                               (STEER_MOTOR_FORCE, STEER_MOTOR_FORCE, REAR_STEER_MOTOR_FORCE), self.aligning_torque,
                               rg.half_track, geo.front.tilt, self.reference_step)
+        state_j = self.susp_j + self.spin_j + self.steer_j + [self.rear_steer_j]
+        # the fast step's blocks compiled whole on pybullet's C API (fullcar_bullet.bullet_api), where its client
+        # handle is found and checks; else (and for rays or the reference step) the Python loop
+        direct = None if ray_cast or self.reference_step else bullet_api.direct_client(self.cid, self.body, state_j)
         return SimpleNamespace(
+            direct=direct, index=bullet_api.joint_indices(self.cid, self.body, state_j), scratch=np.zeros(9),
+            addresses=np.zeros(2, dtype=np.int64), no_rows=np.zeros((1, ROW_SIZE)), state=np.zeros(bullet_api.S_SIZE),
             ray_cast=ray_cast, ground=gnd, grid=grid, ray_offsets=offsets, packed=packed, kinematics=kin,
-            state_j=self.susp_j + self.spin_j + self.steer_j + [self.rear_steer_j], torque_j=self.torque_j,
+            state_j=state_j, torque_j=self.torque_j,
             wheel_l=self.wheel_l, spin_j=self.spin_j, steer=steer,
             reference=self.reference_step, motor_j=self.steer_j + [self.rear_steer_j] + self.spin_j,
             steer_state_j=self.steer_j + [self.rear_steer_j, self.susp_j[3]],
             roll_steer=(v.front.roll_steer, v.rear.roll_steer), track_front=v.geometry.track_front,
             van=van, leg_f=leg_f, leg_r=leg_r,
             van_step=van_step_entry(self.rays_per_wheel) if ray_cast else van_step_base_entry(),
+            wheel_poses=None if direct is not None else wheel_poses_entry(),  # the fallback's (VanSim._state)
             tyre_params=tp, sides=sides, mz_on=self.aligning_torque,
             brake_share=[0.5 * fb * rr[0], 0.5 * fb * rr[1], 0.5 * (1.0 - fb) * rr[2], 0.5 * (1.0 - fb) * rr[3]],
             drive_share=[0.5 * rr[i] if i in driven else 0.0 for i in range(4)],
@@ -621,7 +636,9 @@ class VanSim:
         aero_f, aero_p = self.aero_force, self.aero_point
         gv = (0.0, 0.0, 0.0, 0.0) if ground_velocity is None else ground_velocity
         work[W_DRIVE:W_SIZE] = (*[f * d for f in c.drive_share], *gv, *aero_f, *aero_p)
-        if c.ray_cast or c.reference:
+        if c.direct is not None:
+            self._advance_direct(n)
+        elif c.ray_cast or c.reference:
             self._advance_general(n)
         else:
             # --- the hot loop: locals only, positional pybullet arguments (engine notes 3.3) ----------------
@@ -669,6 +686,29 @@ class VanSim:
             self.last_force = (o[OUT_SUM_FX] + aero_f[0], o[OUT_SUM_FY] + aero_f[1])
             if self.samples is not None and self.steps % self.samples.every == 0:
                 self._sample_now()
+
+    def _advance_direct(self, n: int):
+        """``n`` steps of :meth:`advance` in one compiled call on pybullet's C API
+        (:func:`fullcar_bullet.bullet_api.van_block`: the Python loop's calls, in its order), with the block's
+        controls already set; the samples of record_samples written into their rows by the same call."""
+        c, s = self._const, self.samples
+        s0, _, every, due = self._sampling()
+        if s is None:
+            rows, row = c.no_rows, 0
+        else:
+            while s.capacity < s.n + n // every + 1:
+                s.grow()
+            rows, row = s.rows, s.n
+        sm, fn = c.direct
+        code, done, row = bullet_api.van_block(fn, sm, self.body, pb.TORQUE_CONTROL, pb.WORLD_FRAME, c.index, c.packed,
+                                               c.grid, self._work, n, c.scratch, c.addresses, rows, row, every, due,
+                                               s0, self.dt)
+        if s is not None:
+            s.n = row
+        if code != bullet_api.OK:
+            self.steps += done
+            self.t = self.steps * self.dt
+            raise pb.error("the state query failed" if code == bullet_api.STATE_FAILED else "stepSimulation failed")
 
     def _sampling(self):
         """(steps so far, the sample writer, steps per sample, the step of the block at which the next
@@ -818,18 +858,35 @@ class VanSim:
         self._check_plausible(t, pos, vel, (p, q, omg[2]), pitch)
         return roll, pitch, yaw, p, q
 
-    def measure(self) -> Measurement:
-        """The state after the last step (four pybullet queries; call it at the sample rate)."""
+    def _state(self):
+        """(position [m], quaternion, velocity [m/s], angular velocity [rad/s] of the base, the joint states of
+        ``state_j`` (position and rate first in each), the wheels' poses (x, y, z [m], qx, qy, qz, qw) FL, FR,
+        RL, RR) now: one state query through pybullet's C API (fullcar_bullet.bullet_api.read_state), else
+        pybullet's three queries. The wheels' frames follow from the base and the joints, as the in-loop samples
+        get them (kernels.wheel_frames): exact where getLinkStates' come rounded to float32."""
+        c = self._const
+        if c.direct is not None:
+            sm, fn = c.direct
+            if bullet_api.read_state(fn, sm, self.body, c.index, c.kinematics, c.addresses, c.state) != bullet_api.OK:
+                raise pb.error("the state query failed")
+            v = c.state.tolist()
+            w = bullet_api.S_WHEELS
+            return (tuple(v[0:3]), tuple(v[3:7]), tuple(v[7:10]), tuple(v[10:13]), tuple(zip(v[13:24], v[24:35])),
+                    (tuple(v[w:w + 7]), tuple(v[w + 7:w + 14]), tuple(v[w + 14:w + 21]), tuple(v[w + 21:w + 28])))
         cid, body = self.cid, self.body
         pos, orn = pb.getBasePositionAndOrientation(body, cid)
         vel, omg = pb.getBaseVelocity(body, cid)
+        js = pb.getJointStates(body, c.state_j, cid)
+        return pos, orn, vel, omg, js, c.wheel_poses(c.kinematics, pos, orn, js)
+
+    def measure(self) -> Measurement:
+        """The state after the last step (one state query on pybullet's C API, else three pybullet queries;
+        call it at the sample rate)."""
+        pos, orn, vel, omg, js, wheel_poses = self._state()
         roll, pitch, yaw, p, q = self._checked_state(self.t, pos, orn, vel, omg)
         r = omg[2]  # yaw velocity about the vertical (ISO 8855 intermediate axes); p, q about the body axes
-        js = pb.getJointStates(body, self._const.state_j, cid)
         # what set_controls and the next advance read at this step (the same state: no extra queries)
         self._measured = (self.steps, pos, orn, vel, omg, js)
-        (_, _, _, _, c0, q0), (_, _, _, _, c1, q1), (_, _, _, _, c2, q2), (_, _, _, _, c3, q3) = pb.getLinkStates(
-            body, self.wheel_l, 0, 1, cid)
         fx, fy = self.last_force
         cy, sy = math.cos(yaw), math.sin(yaw)
         m = self.total_mass
@@ -841,7 +898,7 @@ class VanSim:
             Fz=fz, Fx=tuple(self.last_Fx), Fy=tuple(self.last_Fy), travel=tuple(self.last_travel),
             wheel_lift=(0.0 if f0 > 0.0 else 1.0, 0.0 if f1 > 0.0 else 1.0, 0.0 if f2 > 0.0 else 1.0,
                         0.0 if f3 > 0.0 else 1.0),
-            clearance=tuple(self.last_clearance), wheel_poses=(c0 + q0, c1 + q1, c2 + q2, c3 + q3),
+            clearance=tuple(self.last_clearance), wheel_poses=wheel_poses,
             rear_steer=js[10][0])
 
     # ------------------------------------------------------------------------------------------------
@@ -881,10 +938,7 @@ class VanSim:
     def _sample_now(self) -> None:
         """Sample the present state (the start, or a block's end) and check that it is finite; keep its queries as
         measure() does, for set_controls and the next block's first step."""
-        cid, body = self.cid, self.body
-        pos, orn = pb.getBasePositionAndOrientation(body, cid)
-        vel, omg = pb.getBaseVelocity(body, cid)
-        js = pb.getJointStates(body, self._const.state_j, cid)
+        pos, orn, vel, omg, js, _ = self._state()
         self._sample(self.steps, js, pos, orn, vel, omg)
         # what the driver reads is finite; the guard itself runs on every sample when they are taken
         if not math.isfinite(sum(pos) + sum(orn) + sum(vel) + sum(omg)):

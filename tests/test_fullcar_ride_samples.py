@@ -9,7 +9,7 @@ import math
 import numpy as np
 import pytest
 
-from fullcar_bullet import run_manoeuvre
+from fullcar_bullet import bullet_api, run_manoeuvre
 from fullcar_bullet._bullet import pb
 from fullcar_bullet.kernels import OUT_CLEAR, OUT_FX, OUT_FY, OUT_FZ, OUT_SUM_FX, OUT_SUM_FY, OUT_TRAVEL
 from fullcar_bullet.manoeuvres import load_manoeuvre
@@ -33,7 +33,9 @@ def _short_ride():
 
 @pytest.fixture(scope="module")
 def ride_and_reference(vehicle):
-    """A 4 s ride, and measure() of its van after every stepSimulation at the sample instants."""
+    """A 4 s ride, and measure() of its van after every stepSimulation at the sample instants (on the Python
+    step loop, whose stepSimulation calls can be watched; the compiled one on pybullet's C API gives the same
+    run bit for bit, tests/test_fullcar_step.py)."""
     mp = pytest.MonkeyPatch()
     box, ref = {}, []
     step, record = pb.stepSimulation, VanSim.record_samples
@@ -65,6 +67,7 @@ def ride_and_reference(vehicle):
 
     mp.setattr(VanSim, "record_samples", record_samples)
     mp.setattr(pb, "stepSimulation", stepped)
+    mp.setattr(bullet_api, "direct_client", lambda *args: None)
     try:
         m = _short_ride()
         rec = run_manoeuvre(m, SuspensionSet(), vehicle=vehicle)
@@ -93,13 +96,9 @@ def test_the_ride_samples_are_measure_at_the_same_instants(ride_and_reference, v
         b = expected.signals[name] if name in expected.signals else getattr(expected, name)
         scale = max(1.0, float(np.max(np.abs(b))))
         assert np.max(np.abs(a - b)) <= 1e-12 * scale, name
-    # the wheels' frames follow from the base and the joints (kernels.wheel_frames) in double precision;
-    # getLinkStates' link frames, which measure() reads, come rounded to float32, and a quaternion's sign is
-    # Bullet's choice
-    a, b = rec.wheel_poses, expected.wheel_poses
-    assert np.all(np.abs(a[..., :3] - b[..., :3]) <= 2.0 ** -23 * np.abs(b[..., :3]) + 1e-9)
-    sign = np.sign(np.sum(a[..., 3:] * b[..., 3:], axis=-1))[..., None]
-    assert np.max(np.abs(a[..., 3:] - sign * b[..., 3:])) < 1e-6  # float32 round-off of a unit quaternion
+    # the wheels' frames follow from the base and the joints the same way in both (kernels.wheel_frames for
+    # the samples, kernels.wheel_poses in measure())
+    np.testing.assert_array_equal(rec.wheel_poses, expected.wheel_poses)
     metrics = evaluate_ride(expected, vehicle, ride_stretch(m))
     assert len(metrics) > 30
     for key, value in metrics.items():
