@@ -17,12 +17,14 @@ The one thing the C API needs that pybullet does not export is the client handle
 extension's ELF symbol table (pybullet's wheels are built with it). :func:`direct_client` finds it and checks
 the handle against pybullet's own answers (joint count, a whole state query compared value by value) before
 anything uses it; where any of this fails (a stripped or non-ELF build, another layout) it returns None and
-the step runs through pybullet's Python functions, as before.
+the step runs through pybullet's Python functions, as before, and so it does with ``SUSPOPT_BULLET_C_API=0``
+in the environment.
 """
 
 from __future__ import annotations
 
 import ctypes
+import os
 import struct
 import sys
 from functools import lru_cache
@@ -39,6 +41,9 @@ from fullcar_bullet.kernels import OUT_SIZE, W_AERO_F, W_OUT, _wheel_pose, carri
 # first is checked against the running build by direct_client
 STATE_COMPLETED = 21  # CMD_ACTUAL_STATE_UPDATE_COMPLETED
 STEP_COMPLETED = 26  # CMD_STEP_FORWARD_SIMULATION_COMPLETED
+# the environment variable that turns the C API off (``SUSPOPT_BULLET_C_API=0``: every step through
+# pybullet's Python functions, bit-identical and slower), for a build where the handle checks but misbehaves
+SWITCH = "SUSPOPT_BULLET_C_API"
 MAX_PHYSICS_CLIENTS = 1024  # pybullet.c's size of sPhysicsClients1
 # the C functions van_block calls, by their index in its function-address array
 _FUNCTIONS = ("b3RequestActualStateCommandInit", "b3SubmitClientCommandAndWaitStatus", "b3GetStatusType",
@@ -118,6 +123,8 @@ def direct_client(cid: int, body: int, joints) -> tuple[int, np.ndarray] | None:
     ``getBasePositionAndOrientation``, ``getBaseVelocity`` and ``getJointStates`` of ``joints``, bit for bit);
     None where the handle cannot be found or does not check (the step then runs through pybullet's Python
     functions). ``cid``: the pybullet client id; ``body``: the body's unique id; ``joints``: joint indices."""
+    if os.environ.get(SWITCH, "1").strip() == "0":  # the user asked for pybullet's Python functions
+        return None
     found = _library()
     if found is None or not 0 <= cid < MAX_PHYSICS_CLIENTS:
         return None

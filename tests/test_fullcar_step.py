@@ -458,3 +458,18 @@ def test_the_c_client_handle_is_checked(vehicle):
             pb.disconnect(physicsClientId=other)
     finally:
         sim.close()
+
+
+def test_the_c_api_can_be_switched_off(vehicle, monkeypatch):
+    """SUSPOPT_BULLET_C_API=0 makes the van step through pybullet's Python functions (the plain loop)."""
+    from fullcar_bullet import bullet_api
+
+    monkeypatch.setenv(bullet_api.SWITCH, "0")
+    sim = VanSim(vehicle, LINEAR, 1e-3)
+    try:
+        assert sim._const.direct is None
+        sim.set_controls(0.0, 0.0, 100.0, 0.0)
+        sim.advance(5)
+        assert sim.steps == 5
+    finally:
+        sim.close()
