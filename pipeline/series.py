@@ -285,12 +285,16 @@ def run_recorded(task: dict) -> dict:
 
 
 def warm() -> None:
-    """Compile (or load from the cache) the full car's kernels: a few steps of the van, sampled as a run
-    records them (the wheels' frames are a kernel of their own, compiled when samples are first taken)."""
+    """Compile (or load from the cache) the full car's kernels: a run's step-size check (the legs' compiled
+    force laws) and a few steps of the van, sampled as a run records them (the wheels' frames are a kernel of
+    their own, compiled when samples are first taken)."""
+    from fullcar_bullet.model import check_dt
     from fullcar_bullet.sim import VanSim
     from lumped.vehicle.description import load_vehicle
 
-    sim = VanSim(load_vehicle(), SuspensionSet("initial"), 1e-3, speed=5.0)
+    vehicle, suspension = load_vehicle(), SuspensionSet("initial")
+    check_dt(1e-3, vehicle, suspension.front_leg(vehicle), suspension.rear_leg(vehicle))
+    sim = VanSim(vehicle, suspension, 1e-3, speed=5.0)
     try:
         sim.set_controls(0.01, 0.01, 100.0, 0.0)
         sim.record_samples(1)
