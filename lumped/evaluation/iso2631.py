@@ -46,6 +46,9 @@ within 1 % up to 0.4*f2. Lower rates raise ValueError; resample first (scipy.sig
 Filtering (:func:`apply_weighting`) is causal (scipy.signal.sosfilt), as an ISO 8041 instrument does;
 the filter starts at rest, so the first seconds carry the filter transient (the 0.4 Hz band limit of Wk
 settles in about 3 s): cut them with ``t_cut`` or :func:`lumped.signals.cut_transient` after weighting.
+Many signals at once (rows of a 2-D array, e.g. the runs of a landscape's batch) are filtered side by side
+by a compiled loop that gives sosfilt's values to the bit (a filter on one signal waits for its own
+multiply-add chain: 0.22 ms for 20 s at 1 kHz, 0.09 ms per signal in rows of 16).
 
 Evaluation quantities
 ---------------------
@@ -371,6 +374,8 @@ def apply_weighting(signal, fs: float, kind: str, *, method: str = "matched", in
     x = as_signal(signal, "signal")
     sos = design_weighting(kind, fs, method)
     if initial == "zero":
+        if x.ndim >= 2 and axis in (-1, x.ndim - 1):
+            return _filter_rows(sos, x)
         return sps.sosfilt(sos, x, axis=axis)
     if initial == "steady":
         xm = np.moveaxis(x, axis, -1)
@@ -379,6 +384,23 @@ def apply_weighting(signal, fs: float, kind: str, *, method: str = "matched", in
         y, _ = sps.sosfilt(sos, xm, axis=-1, zi=zi)
         return np.moveaxis(y, -1, axis)
     raise ValueError(f"initial must be 'zero' or 'steady', got {initial!r}")
+
+
+_ROWS = 16  # signals filtered side by side: 16 measured 0.086 ms a signal, 32 0.109 ms (the cache)
+
+
+def _filter_rows(sos: np.ndarray, x: np.ndarray) -> np.ndarray:
+    """``sps.sosfilt(sos, x, axis=-1)`` from rest, to the bit, for ``x`` with two or more axes: the rows filtered
+    side by side by :func:`lumped.evaluation.kernels.weighted_rows`, in groups of :data:`_ROWS`."""
+    from lumped.evaluation import kernels
+
+    rows = np.ascontiguousarray(x.reshape(-1, x.shape[-1]))
+    if not rows.flags.writeable:  # a read-only array would be a signature of its own to compile
+        rows = rows.copy()
+    out = np.empty_like(rows)
+    for i in range(0, rows.shape[0], _ROWS):
+        kernels.weighted_rows(rows[i:i + _ROWS], sos, out[i:i + _ROWS])
+    return out.reshape(x.shape)
 
 
 def cut_index(n_samples: int, fs: float, t_cut: float) -> int:

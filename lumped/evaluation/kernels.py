@@ -1,4 +1,4 @@
-"""Compiled (numba) loops for the ride metrics of the many designs of a sweep.
+"""Compiled (numba) loops for the ride metrics of the many designs of a sweep or a landscape.
 
 With numpy each ISO 2631-1 quantity of a design is a pass of its own over the record (the weighting
 filter, then the r.m.s., VDV, running r.m.s. for the MTVV, crest factor), each allocating a temporary array
@@ -7,12 +7,14 @@ chain. :func:`weighted_channels` filters the body accelerations of a whole chunk
 (one design's dependency chain overlaps the others', and the loop over designs vectorises) with the
 weighting's second-order sections exactly as ``scipy.signal.sosfilt`` does (direct form II transposed, the
 same operations in the same order, started at rest), and accumulates every sum from the transient cut on
-in the same pass; :func:`plain_channel` gives a signal's minimum, maximum and squared deviation from a
-value in one pass. The filtered values are scipy's to the bit; the sums run in another order than numpy's
-pairwise sums, so the figures of :func:`lumped.evaluation.ride_metrics.ride_metrics_batch` agree with the
-plain reference :func:`lumped.evaluation.ride_metrics.ride_metrics` to about 1e-14 relative
-(``tests/test_ride_metrics.py`` compares them). No FMA contraction, no reassociation: the same inputs give
-the same bits on a given machine, whatever the other rows of a chunk.
+in the same pass; :func:`weighted_rows` filters the same way and keeps the filtered signals, for callers
+that reduce them with numpy (bit for bit as one signal at a time); :func:`plain_channel` gives a signal's
+minimum, maximum and squared deviation from a value in one pass. The filtered values are scipy's to the bit;
+the sums of :func:`weighted_channels` run in another order than numpy's pairwise sums, so the figures of
+:func:`lumped.evaluation.ride_metrics.ride_metrics_batch` agree with the plain reference
+:func:`lumped.evaluation.ride_metrics.ride_metrics` to about 1e-14 relative (``tests/test_ride_metrics.py``
+compares them). No FMA contraction, no reassociation: the same inputs give the same bits on a given
+machine, whatever the other rows of a chunk.
 """
 
 from __future__ import annotations
@@ -49,6 +51,45 @@ def plain_channel(x, static):  # pragma: no cover - compiled
     return lo, hi, (s0 + s1) + (s2 + s3)
 
 
+@njit(inline="always")
+def _sos_sample(x, n, sos, z0, z1, y):  # pragma: no cover - compiled
+    """Sample ``n`` of every row of ``x`` through the cascade ``sos`` into ``y`` (one value per row), the
+    sections' states ``z0``, ``z1`` (n_sections, n_rows) advanced: scipy's ``sosfilt`` step (direct form II
+    transposed), operation for operation, with the rows side by side so that the loop over them vectorises."""
+    nsig = x.shape[0]
+    for d in range(nsig):
+        y[d] = x[d, n]
+    for s in range(sos.shape[0]):
+        b0, b1, b2, a1, a2 = sos[s, 0], sos[s, 1], sos[s, 2], sos[s, 4], sos[s, 5]
+        for d in range(nsig):
+            x_cur = y[d]
+            x_new = b0 * x_cur + z0[s, d]
+            z0[s, d] = b1 * x_cur - a1 * x_new + z1[s, d]
+            z1[s, d] = b2 * x_cur - a2 * x_new
+            y[d] = x_new
+
+
+@njit(cache=True)
+def weighted_rows(x, sos, out):  # pragma: no cover - compiled
+    """Every row of ``x`` (n_signals, n_samples) through the cascade ``sos`` from rest into the same row of
+    ``out``: ``scipy.signal.sosfilt(sos, x, axis=-1)`` to the bit, with the rows filtered side by side (a
+    causal filter on one signal waits for its own multiply-add chain; the rows' chains overlap). Each row's
+    output depends on that row alone.
+
+    ``x``: the signals [any unit], one per row; ``sos``: (n_sections, 6) second-order sections (a0 = 1);
+    ``out``: receives the filtered signals, the shape of ``x`` [unit of x].
+    """
+    nsig, nsamp = x.shape
+    ns = sos.shape[0]
+    z0 = np.zeros((ns, nsig))
+    z1 = np.zeros((ns, nsig))
+    y = np.empty(nsig)
+    for n in range(nsamp):
+        _sos_sample(x, n, sos, z0, z1, y)
+        for d in range(nsig):
+            out[d, n] = y[d]
+
+
 @njit(cache=True)
 def weighted_channels(x, sos, first, window, out):  # pragma: no cover - compiled
     """Weight every row of ``x`` (n_signals, n_samples) with the cascade ``sos`` from rest (scipy's
@@ -74,16 +115,7 @@ def weighted_channels(x, sos, first, window, out):  # pragma: no cover - compile
     peak = np.zeros(nsig)
     best = np.zeros(nsig)
     for n in range(nsamp):
-        for d in range(nsig):
-            y[d] = x[d, n]
-        for s in range(ns):
-            b0, b1, b2, a1, a2 = sos[s, 0], sos[s, 1], sos[s, 2], sos[s, 4], sos[s, 5]
-            for d in range(nsig):
-                x_cur = y[d]
-                x_new = b0 * x_cur + z0[s, d]
-                z0[s, d] = b1 * x_cur - a1 * x_new + z1[s, d]
-                z1[s, d] = b2 * x_cur - a2 * x_new
-                y[d] = x_new
+        _sos_sample(x, n, sos, z0, z1, y)
         if n < first:
             continue
         k = n - first

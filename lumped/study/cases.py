@@ -541,16 +541,11 @@ def evaluate_designs(problem: Problem, objective: Objective, ctx: ObjectiveConte
     simulate = simulate or problem.simulate_batch
     out: list = []
     # batches of a few dozen designs: parallel inside a batch, memory bounded (a 40 x 40 half-car grid
-    # of 20 s runs would need 4 GB at once)
+    # of 20 s runs would need 4 GB at once); the batch's objectives together, bit for bit one by one's
     for b0 in range(0, len(xs), LANDSCAPE_BATCH):
-        for r in simulate(xs[b0:b0 + LANDSCAPE_BATCH]):
-            if isinstance(r, Exception):
-                out.append(r)
-                continue
-            try:
-                out.append(objective(r, ctx))
-            except ValueError as e:
-                out.append(e)
+        rs = simulate(xs[b0:b0 + LANDSCAPE_BATCH])
+        values = iter(objective.evaluate_batch([r for r in rs if not isinstance(r, Exception)], ctx))
+        out.extend(r if isinstance(r, Exception) else next(values) for r in rs)
         if progress is not None:
             progress(len(out), len(xs))
     return out

@@ -242,6 +242,74 @@ UNITS = {"body_acceleration": "m/s^2", "tyre_acceleration_deviation": "-", "tyre
 
 
 @dataclass(frozen=True)
+class MetricValues:
+    """The ride metrics an objective takes from :data:`RIDE_METRIC_TERMS`, for one response (None: not
+    computed; :func:`evaluate_term` then computes the term itself). :func:`metric_values_batch` gives them for
+    the responses of a batch."""
+
+    a_w: float | None = None  # m/s^2, body_acceleration
+    tyre_force_change: float | None = None  # N
+    roll_rms: float | None = None  # rad
+
+
+def _needed_metrics(terms) -> set[str]:
+    """The basic terms of :data:`RIDE_METRIC_TERMS` that ``terms`` evaluate, inside the composed ones too."""
+    need = set()
+    for t in terms:
+        if t.name in RIDE_METRIC_TERMS:
+            need.add(t.name)
+        elif t.name == "comfort_loss":
+            need.add("body_acceleration")
+        elif t.name == "handling_loss":
+            need.add("tyre_force_change")
+        elif t.name == "score" and isinstance(t.options.get("metrics"), dict):
+            need.update(n for n in t.options["metrics"] if n in RIDE_METRIC_TERMS)
+    return need
+
+
+def metric_values_batch(responses: list[TimeResponse], t_cut: float, terms) -> list[MetricValues]:
+    """:class:`MetricValues` of each of ``responses`` (runs on one time grid, e.g. a landscape's batch) for the
+    basic terms that ``terms`` use, each the value the term's own function gives for that response, bit for
+    bit: the signals of all runs stacked in rows and reduced along them (numpy reduces each row as it does the
+    signal alone; the body accelerations are Wk-weighted side by side, :func:`iso2631.apply_weighting`). A
+    quantity that cannot be computed for the whole batch (a non-finite signal, the roll of a quarter car) is
+    None, so that each response's own term computes it, or says what is wrong.
+
+    ``responses``: the simulated responses; ``t_cut``: transient cut from the start of each run [s];
+    ``terms``: the objective's :class:`Term` s.
+    """
+    if not responses:
+        return []
+    r0 = responses[0]
+    need = _needed_metrics(terms)
+    if not need or any(r.t is not r0.t and not np.array_equal(r.t, r0.t) for r in responses[1:]):
+        return [MetricValues() for _ in responses]
+    try:
+        start = r0.t.size - r0.cut(t_cut).t.size  # TimeResponse.cut's first sample
+    except ValueError:  # each term says so itself
+        return [MetricValues() for _ in responses]
+    half = all(_is_half(r) for r in responses)
+
+    def rows(name):
+        return np.stack([r[name] for r in responses])
+
+    values: dict[str, list] = {}
+    if "body_acceleration" in need:
+        try:
+            values["a_w"] = iso2631.weighted_rms(rows("a_s"), r0.fs, "Wk", t_cut=t_cut).tolist()
+        except ValueError:  # a non-finite signal: each response's own term names it
+            pass
+    if "tyre_force_change" in need and (half or not any(_is_half(r) for r in responses)):
+        wheels = [np.ptp(rows(name)[:, start:], axis=-1).tolist()
+                  for name in (("F_tyre_L", "F_tyre_R") if half else ("F_tyre",))]
+        values["tyre_force_change"] = [max(v) for v in zip(*wheels)]  # Python's max, as the term takes it
+    if "roll" in need and half:
+        phi = rows("phi_s")[:, start:]
+        values["roll_rms"] = np.sqrt(np.mean(phi * phi, axis=-1)).tolist()
+    return [MetricValues(**{k: v[i] for k, v in values.items()}) for i in range(len(responses))]
+
+
+@dataclass(frozen=True)
 class Term:
     """One weighted term of an objective. ``options`` carries term-specific settings:
     comfort/handling loss: ``allowance`` (default 0.1) and ``formulation`` ("hinge" | "literal");
@@ -271,13 +339,15 @@ class ObjectiveContext:
     travel_limits: tuple[float, float] = (math.inf, math.inf)
 
 
-def evaluate_term(term: Term, r: TimeResponse, ctx: ObjectiveContext, metrics: RideMetrics | None = None) -> float:
+def evaluate_term(term: Term, r: TimeResponse, ctx: ObjectiveContext,
+                  metrics: RideMetrics | MetricValues | None = None) -> float:
     """Raw value of one term (before weighting and start-point normalisation).
 
     ``term``: the term (name and options); ``r``: the response; ``ctx``: what the term may need besides the
     response (transient cut, reference); ``metrics``: the ride metrics of ``r`` after ``ctx.t_cut``, if the
-    caller has them: the terms of :data:`RIDE_METRIC_TERMS` (also inside the comfort/handling loss and the
-    score) take their values from there instead of computing them again.
+    caller has them (a :class:`RideMetrics`, or the :class:`MetricValues` of :func:`metric_values_batch`): the
+    terms of :data:`RIDE_METRIC_TERMS` (also inside the comfort/handling loss and the score) take their values
+    from there instead of computing them again.
     """
     n, o, tc = term.name, term.options, ctx.t_cut
     if metrics is not None and n in RIDE_METRIC_TERMS and getattr(metrics, RIDE_METRIC_TERMS[n]) is not None:
@@ -350,7 +420,8 @@ class Objective:
         if len(set(names)) != len(names):
             raise ValueError(f"objective terms repeat: {names}")
 
-    def raw(self, r: TimeResponse, ctx: ObjectiveContext, metrics: RideMetrics | None = None) -> dict[str, float]:
+    def raw(self, r: TimeResponse, ctx: ObjectiveContext,
+            metrics: RideMetrics | MetricValues | None = None) -> dict[str, float]:
         """Raw value of every term of the objective on response ``r`` (ValueError naming a term that is not
         finite).
 
@@ -393,3 +464,20 @@ class Objective:
     def __call__(self, r: TimeResponse, ctx: ObjectiveContext) -> tuple[float, dict[str, float]]:
         raw = self.raw(r, ctx)
         return self.combine(raw), raw
+
+    def evaluate_batch(self, responses: list[TimeResponse], ctx: ObjectiveContext) -> list:
+        """(I, {term: raw value}) of each of ``responses`` (runs on one time grid), or the ValueError that
+        :meth:`__call__` raises for it: the same values to the bit, the basic ride terms of all runs computed
+        together (:func:`metric_values_batch`).
+
+        ``responses``: the simulated responses; ``ctx``: what the terms may need besides the response.
+        """
+        out: list = []
+        for r, m in zip(responses, metric_values_batch(responses, ctx.t_cut, self.terms)):
+            try:
+                raw = self.raw(r, ctx, m)
+            except ValueError as e:
+                out.append(e)
+                continue
+            out.append((self.combine(raw), raw))
+        return out
