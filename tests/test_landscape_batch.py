@@ -51,6 +51,13 @@ def _setup(name, vehicle):
 def test_a_batch_evaluates_every_design_as_alone(name, vehicle):
     case, problem, ctx, objective, xs = _setup(name, vehicle)
     batch = cases.evaluate_designs(problem, objective, ctx, xs)
+    # the batch computed the case's basic terms itself (none left to the per-design fallback)
+    runs = problem.simulate_batch(xs)
+    values = metric_values_batch(runs, ctx, case.terms)
+    fields = {"body_acceleration": "a_w", "tyre_force_change": "tyre_force_change", "roll": "roll_rms",
+              "tyre_acceleration_deviation": "tyre_acceleration_deviation", "comfort_loss": "a_w",
+              "handling_loss": "tyre_force_change"}
+    assert all(getattr(m, fields[t.name]) is not None for m in values for t in case.terms)
     for x, got in zip(xs, batch):
         want = objective(problem.simulate(x), ctx)
         assert got[0] == want[0] and got[1] == want[1]  # exact: the same bits
@@ -72,7 +79,7 @@ def test_a_bad_response_in_a_batch_gets_its_own_error(vehicle):
     # a quarter car has no roll: the batch leaves it to the term, which says so
     qc = _setup("qc_linear_random", vehicle)
     runs = qc[1].simulate_batch(qc[4][:2])
-    assert all(m.roll_rms is None for m in metric_values_batch(runs, 2.0, [Term("roll", 1.0)]))
+    values = metric_values_batch(runs, qc[2], [Term("roll", 1.0)])
+    assert all(m.roll_rms is None for m in values)
     with pytest.raises(ValueError, match="half car"):
-        Objective((Term("roll", 1.0),), normalise=False).raw(runs[0], qc[2], metric_values_batch(runs, 2.0,
-                                                                                              [Term("roll", 1.0)])[0])
+        Objective((Term("roll", 1.0),), normalise=False).raw(runs[0], qc[2], values[0])

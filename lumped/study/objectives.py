@@ -243,20 +243,26 @@ UNITS = {"body_acceleration": "m/s^2", "tyre_acceleration_deviation": "-", "tyre
 
 @dataclass(frozen=True)
 class MetricValues:
-    """The ride metrics an objective takes from :data:`RIDE_METRIC_TERMS`, for one response (None: not
-    computed; :func:`evaluate_term` then computes the term itself). :func:`metric_values_batch` gives them for
-    the responses of a batch."""
+    """The ride metrics an objective takes from :data:`RIDE_METRIC_TERMS`, and the terms of
+    :data:`_BATCHED_TERMS`, for one response (None: not computed; :func:`evaluate_term` then computes the term
+    itself). :func:`metric_values_batch` gives them for the responses of a batch."""
 
     a_w: float | None = None  # m/s^2, body_acceleration
     tyre_force_change: float | None = None  # N
     roll_rms: float | None = None  # rad
+    tyre_acceleration_deviation: float | None = None  # -, against the context's reference response
+
+
+# terms besides the ride metrics that a batch computes for all its runs at once (MetricValues' field of that name)
+_BATCHED_TERMS = {"tyre_acceleration_deviation"}
 
 
 def _needed_metrics(terms) -> set[str]:
-    """The basic terms of :data:`RIDE_METRIC_TERMS` that ``terms`` evaluate, inside the composed ones too."""
+    """The terms of :data:`RIDE_METRIC_TERMS` and :data:`_BATCHED_TERMS` that ``terms`` evaluate, inside the
+    composed ones too."""
     need = set()
     for t in terms:
-        if t.name in RIDE_METRIC_TERMS:
+        if t.name in RIDE_METRIC_TERMS or t.name in _BATCHED_TERMS:
             need.add(t.name)
         elif t.name == "comfort_loss":
             need.add("body_acceleration")
@@ -267,17 +273,19 @@ def _needed_metrics(terms) -> set[str]:
     return need
 
 
-def metric_values_batch(responses: list[TimeResponse], t_cut: float, terms) -> list[MetricValues]:
+def metric_values_batch(responses: list[TimeResponse], ctx: ObjectiveContext, terms) -> list[MetricValues]:
     """:class:`MetricValues` of each of ``responses`` (runs on one time grid, e.g. a landscape's batch) for the
     basic terms that ``terms`` use, each the value the term's own function gives for that response, bit for
     bit: the signals of all runs stacked in rows and reduced along them (numpy reduces each row as it does the
-    signal alone; the body accelerations are Wk-weighted side by side, :func:`iso2631.apply_weighting`). A
-    quantity that cannot be computed for the whole batch (a non-finite signal, the roll of a quarter car) is
-    None, so that each response's own term computes it, or says what is wrong.
+    signal alone; the body accelerations are Wk-weighted side by side, :func:`iso2631.apply_weighting`), and
+    what is the same for every run (the cut, the reference response's part) taken once. A quantity that cannot
+    be computed for the whole batch (a non-finite signal, the roll of a quarter car) is None, so that each
+    response's own term computes it, or says what is wrong.
 
-    ``responses``: the simulated responses; ``t_cut``: transient cut from the start of each run [s];
-    ``terms``: the objective's :class:`Term` s.
+    ``responses``: the simulated responses; ``ctx``: the objective's context (its transient cut [s] and
+    reference response); ``terms``: the objective's :class:`Term` s.
     """
+    t_cut = ctx.t_cut
     if not responses:
         return []
     r0 = responses[0]
@@ -306,6 +314,12 @@ def metric_values_batch(responses: list[TimeResponse], t_cut: float, terms) -> l
     if "roll" in need and half:
         phi = rows("phi_s")[:, start:]
         values["roll_rms"] = np.sqrt(np.mean(phi * phi, axis=-1)).tolist()
+    if "tyre_acceleration_deviation" in need and ctx.reference is not None:
+        b = _wheel_acc(ctx.reference.cut(t_cut))
+        a = rows("a_u")[:, start:]
+        if a.shape[1:] == b.shape:  # else each term says so
+            d = a - b
+            values["tyre_acceleration_deviation"] = (np.mean(d * d, axis=-1) / np.mean(b * b)).tolist()
     return [MetricValues(**{k: v[i] for k, v in values.items()}) for i in range(len(responses))]
 
 
@@ -350,8 +364,11 @@ def evaluate_term(term: Term, r: TimeResponse, ctx: ObjectiveContext,
     from there instead of computing them again.
     """
     n, o, tc = term.name, term.options, ctx.t_cut
-    if metrics is not None and n in RIDE_METRIC_TERMS and getattr(metrics, RIDE_METRIC_TERMS[n]) is not None:
-        return float(getattr(metrics, RIDE_METRIC_TERMS[n]))
+    if metrics is not None:
+        known = getattr(metrics, RIDE_METRIC_TERMS.get(n, n), None) if n in RIDE_METRIC_TERMS or n in _BATCHED_TERMS \
+            else None
+        if known is not None:
+            return float(known)
     if n in _NEEDS_REFERENCE_RESPONSE and ctx.reference is None:
         raise ValueError(f"objective term {n} needs a reference suspension (the case's [reference] table)")
     if n == "body_acceleration":
@@ -473,7 +490,7 @@ class Objective:
         ``responses``: the simulated responses; ``ctx``: what the terms may need besides the response.
         """
         out: list = []
-        for r, m in zip(responses, metric_values_batch(responses, ctx.t_cut, self.terms)):
+        for r, m in zip(responses, metric_values_batch(responses, ctx, self.terms)):
             try:
                 raw = self.raw(r, ctx, m)
             except ValueError as e:
