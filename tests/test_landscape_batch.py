@@ -40,7 +40,7 @@ def _setup(name, vehicle):
     x0 = np.array(case.start) if case.start != "previous" else np.ones(len(case.design))
     objective = Objective(case.terms, normalise=case.normalise)
     objective.calibrate(problem.simulate(x0), ctx)
-    # the box's corners and centre (the stiff corners engage the stops of a linear design: the RK4 fallback)
+    # the box's corners and centre (two of hc_linear's engage a stop: the RK4 fallback of a linear design)
     lo, hi = np.asarray(case.design.lower), np.asarray(case.design.upper)
     xs = [lo, hi, np.array([lo[0], hi[1], *lo[2:]]), np.array([hi[0], lo[1], *hi[2:]]), 0.5 * (lo + hi), x0]
     return case, problem, ctx, objective, xs

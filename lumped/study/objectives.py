@@ -253,6 +253,7 @@ class MetricValues:
     tyre_acceleration_deviation: float | None = None  # -, against the context's reference response
 
 
+_METRICS_CHUNK = 8  # runs whose signals metric_values_batch stacks at a time
 # terms besides the ride metrics that a batch computes for all its runs at once (MetricValues' field of that name)
 _BATCHED_TERMS = {"tyre_acceleration_deviation"}
 
@@ -297,30 +298,38 @@ def metric_values_batch(responses: list[TimeResponse], ctx: ObjectiveContext, te
     except ValueError:  # each term says so itself
         return [MetricValues() for _ in responses]
     half = all(_is_half(r) for r in responses)
-
-    def rows(name):
-        return np.stack([r[name] for r in responses])
-
-    values: dict[str, list] = {}
-    if "body_acceleration" in need:
-        try:
-            values["a_w"] = iso2631.weighted_rms(rows("a_s"), r0.fs, "Wk", t_cut=t_cut).tolist()
-        except ValueError:  # a non-finite signal: each response's own term names it
-            pass
-    if "tyre_force_change" in need and (half or not any(_is_half(r) for r in responses)):
-        wheels = [np.ptp(rows(name)[:, start:], axis=-1).tolist()
-                  for name in (("F_tyre_L", "F_tyre_R") if half else ("F_tyre",))]
-        values["tyre_force_change"] = [max(v) for v in zip(*wheels)]  # Python's max, as the term takes it
-    if "roll" in need and half:
-        phi = rows("phi_s")[:, start:]
-        values["roll_rms"] = np.sqrt(np.mean(phi * phi, axis=-1)).tolist()
+    wheels = None if any(_is_half(r) for r in responses) and not half else \
+        ("F_tyre_L", "F_tyre_R") if half else ("F_tyre",)
+    ref = None  # the reference response's wheel acceleration after the cut and its mean square, once
     if "tyre_acceleration_deviation" in need and ctx.reference is not None:
         b = _wheel_acc(ctx.reference.cut(t_cut))
-        a = rows("a_u")[:, start:]
-        if a.shape[1:] == b.shape:  # else each term says so
-            d = a - b
-            values["tyre_acceleration_deviation"] = (np.mean(d * d, axis=-1) / np.mean(b * b)).tolist()
-    return [MetricValues(**{k: v[i] for k, v in values.items()}) for i in range(len(responses))]
+        if r0.t.size - start == b.shape[0]:  # else each term says so
+            ref = (b, np.mean(b * b))
+    out: list[MetricValues] = []
+    # in chunks whose signals stay in the cache (32 runs of 40 s are 10 MB a signal)
+    for c0 in range(0, len(responses), _METRICS_CHUNK):
+        chunk = responses[c0:c0 + _METRICS_CHUNK]
+
+        def rows(name, first=0, chunk=chunk):
+            return np.stack([r[name][first:] for r in chunk])
+
+        values: dict[str, list] = {}
+        if "body_acceleration" in need:
+            try:
+                values["a_w"] = iso2631.weighted_rms(rows("a_s"), r0.fs, "Wk", t_cut=t_cut).tolist()
+            except ValueError:  # a non-finite signal: each response's own term names it
+                pass
+        if "tyre_force_change" in need and wheels is not None:
+            ptp = [np.ptp(rows(name, start), axis=-1).tolist() for name in wheels]
+            values["tyre_force_change"] = [max(v) for v in zip(*ptp)]  # Python's max, as the term takes it
+        if "roll" in need and half:
+            phi = rows("phi_s", start)
+            values["roll_rms"] = np.sqrt(np.mean(phi * phi, axis=-1)).tolist()
+        if ref is not None:
+            d = rows("a_u", start) - ref[0]
+            values["tyre_acceleration_deviation"] = (np.mean(d * d, axis=-1) / ref[1]).tolist()
+        out.extend(MetricValues(**{k: v[i] for k, v in values.items()}) for i in range(len(chunk)))
+    return out
 
 
 @dataclass(frozen=True)
