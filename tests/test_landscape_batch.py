@@ -43,6 +43,7 @@ def _setup(name, vehicle):
     # the box's corners and centre (two of hc_linear's engage a stop: the RK4 fallback of a linear design)
     lo, hi = np.asarray(case.design.lower), np.asarray(case.design.upper)
     xs = [lo, hi, np.array([lo[0], hi[1], *lo[2:]]), np.array([hi[0], lo[1], *hi[2:]]), 0.5 * (lo + hi), x0]
+    xs += [0.5 * (x + x0) for x in xs[:5]]  # eleven: more than one chunk of metric_values_batch
     return case, problem, ctx, objective, xs
 
 
