@@ -41,21 +41,36 @@ METRICS = {
 }
 SEAT_KEYS = ("seat_a_wz", "seat_a_wx", "seat_a_wy", "seat_a_v", "seat_vdv_total", "seat_comfort")
 LUMPED_DT = 1e-3  # s, the lumped cases' step
+# what compare_ride reads of a full-car ride record beside its summary, times, body poses and the header's
+# sample interval and manoeuvre: the signals of ride_frfs
+RIDE_SIGNALS = ("x", "roll")
+
+
+def lumped_inputs(vehicle: Vehicle, road, speed: float, duration: float) -> tuple:
+    """The road inputs of :func:`lumped_ride`: the left track under the front axle, the left and the right
+    track under the rear axle, of ``road`` at ``speed`` [m/s] for ``duration`` [s], enveloped over each
+    axle's static contact length of ``vehicle`` (in its load state) as the cases do. They depend on the
+    load state, not on the suspension set, so a comparison computes them once per load state.
+    """
+    ef, er = vehicle.tyre_contact_length("front"), vehicle.tyre_contact_length("rear")
+    return (inputs.from_road(road, speed, duration, LUMPED_DT, "left", envelope_length=ef),
+            inputs.from_road(road, speed, duration, LUMPED_DT, "left", envelope_length=er),
+            inputs.from_road(road, speed, duration, LUMPED_DT, "right", envelope_length=er))
 
 
 def lumped_ride(vehicle: Vehicle, suspension, road, speed: float, duration: float, t_cut: float,
-                metrics: bool = True):
+                metrics: bool = True, road_inputs: tuple | None = None):
     """The front quarter car (left track) and the rear half car of ``vehicle`` (in its load state) with the
     legs of ``suspension`` on ``road`` at ``speed`` [m/s] for ``duration`` [s], roads enveloped over each
     axle's static contact length as the cases do: (quarter-car response, half-car response, their
     :class:`~lumped.evaluation.ride_metrics.RideMetrics` after ``t_cut`` [s], or None without
-    ``metrics``)."""
+    ``metrics``). ``road_inputs``: :func:`lumped_inputs` of the same vehicle, road, speed and duration,
+    when made already (None: made here)."""
     qp = dataclasses.replace(quarter_car.QuarterCarParams.from_vehicle(vehicle), leg=suspension.front_leg(vehicle))
     hp = dataclasses.replace(half_car.HalfCarParams.from_vehicle(vehicle), leg=suspension.rear_leg(vehicle))
-    ef, er = vehicle.tyre_contact_length("front"), vehicle.tyre_contact_length("rear")
-    q = quarter_car.simulate(qp, inputs.from_road(road, speed, duration, LUMPED_DT, "left", envelope_length=ef))
-    h = half_car.simulate(hp, inputs.from_road(road, speed, duration, LUMPED_DT, "left", envelope_length=er),
-                          inputs.from_road(road, speed, duration, LUMPED_DT, "right", envelope_length=er))
+    front, rear_left, rear_right = road_inputs or lumped_inputs(vehicle, road, speed, duration)
+    q = quarter_car.simulate(qp, front)
+    h = half_car.simulate(hp, rear_left, rear_right)
     return q, h, (ride_metrics(q, t_cut), ride_metrics(h, t_cut)) if metrics else None
 
 
@@ -183,6 +198,8 @@ def compare_ride(sets, vehicle: Vehicle | None = None, manoeuvre="ride_iso8608",
     for ls in states:
         v = base.with_load_state(ls)
         block = {"sets": {}, "rankings": {}}
+        road = ride_road(m, v)
+        road_inputs = {}  # (speed [m/s], duration [s]) -> the lumped models' inputs in this load state
         for s in sets:
             rec = (records or {}).get((s.name, ls))
             if rec is None:
@@ -194,8 +211,11 @@ def compare_ride(sets, vehicle: Vehicle | None = None, manoeuvre="ride_iso8608",
             mr = rec.header.metadata["manoeuvre"]
             r = mr["ride"]
             speed = mr["speed"]["entry_kmh"] / 3.6
-            road = ride_road(m, v)
-            q, h, (mq, mh) = lumped_ride(v, s, road, speed, r["duration_s"], r["transient_cut_s"])
+            key = (speed, r["duration_s"])
+            if key not in road_inputs:
+                road_inputs[key] = lumped_inputs(v, road, speed, r["duration_s"])
+            q, h, (mq, mh) = lumped_ride(v, s, road, speed, r["duration_s"], r["transient_cut_s"],
+                                         road_inputs=road_inputs[key])
             entry = {"lumped": {}, "full_car": {}, "seat": {k: rec.summary[k] for k in SEAT_KEYS},
                      "pitch_rms": rec.summary["pitch_rms"], "roll_rms": rec.summary["roll_rms"],
                      "roll_rms_half_car": mh.roll_rms}

@@ -555,6 +555,9 @@ class _FullCarRuns:
         self.submitted: set[str] = set()
         self.batches: list[tuple[list[dict], object]] = []
         self.ride_files: dict[tuple[str, str, str], str] = {}
+        # (ride, set, load state) -> what the comparison reads of a ride run its worker made
+        # (pipeline.series.ride_essentials); a run reused from the earlier run in the folder is read back
+        self.ride_records: dict[tuple[str, str, str], object] = {}
         self.bar = None  # the progress row of the runs, while some are to gather
         self.gathered = 0
         self.waited = 0.0  # s, this process's time waiting for the runs
@@ -642,6 +645,8 @@ class _FullCarRuns:
                                    f"{res['summary'].get('error')}")
             state.add_file(rel, res["inputs"])
             state.save()
+            if res.get("ride") is not None:
+                self.ride_records[(task["manoeuvre"], res["set"], task["load_state"])] = res["ride"]
             bar.advance(1, f"{res['manoeuvre']}, {res['set']}, {task['load_state']}")
             return
         entry = dict(res["summary"])
@@ -669,17 +674,24 @@ class _FullCarRuns:
 def _cross_fidelity(config: RunConfig, out: Path, state: _State, display, sets, vehicle, runs: _FullCarRuns) -> None:
     """The cross-fidelity ride comparison (fullcar_bullet.ride_compare) of every set in every load state,
     from the full-car runs made on the engine (each recorded to
-    verification/<ride>__<set>__<load state>.mcap and read back here); the blocks go to summary.json's
-    ``cross_fidelity``, their figures beside the recordings."""
-    from fullcar_bullet.ride_compare import compare_ride
+    verification/<ride>__<set>__<load state>.mcap): what the comparison reads of each run comes from its
+    worker, or for a run reused from the earlier run in the folder from its recording (the same data bit
+    for bit: pipeline.series.ride_essentials); the blocks go to summary.json's ``cross_fidelity``, their
+    figures beside the recordings."""
+    from fullcar_bullet.ride_compare import RIDE_SIGNALS, compare_ride
     from pipeline.mcap_io import read_recording
+    from pipeline.series import ride_essentials
 
     t0 = time.perf_counter()
     doc = state.doc.setdefault("cross_fidelity", {})
     bar = display.bar("cross-fidelity ride", total=len(config.ride))
     for m in config.ride:
         rels = {(s.name, ls): runs.ride_files[(m, s.name, ls)] for ls in runs.load_states for s in sets}
-        records = {key: read_recording(out / rel) for key, rel in rels.items()}
+        records = {}
+        for key, rel in rels.items():
+            records[key] = runs.ride_records.pop((m, *key), None)
+            if records[key] is None:
+                records[key] = ride_essentials(read_recording(out / rel, signals=RIDE_SIGNALS))
         block = compare_ride(sets, vehicle, m, dt=config.dt, shorten=config.shorten if config.shorten < 1.0 else None,
                              records=records, load_states=runs.load_states)
         if config.figures:

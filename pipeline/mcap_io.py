@@ -58,21 +58,25 @@ import io
 import json
 import os
 import re
+import struct
 from collections.abc import Mapping, Sequence
 from dataclasses import dataclass, field
 from datetime import UTC, datetime
-from functools import cache
+from functools import cache, lru_cache
 from pathlib import Path
 
+import lz4.frame
 import mcap.exceptions
 import numpy as np
+import zstandard
 from foxglove_schemas_protobuf.FrameTransforms_pb2 import FrameTransforms
 from foxglove_schemas_protobuf.Log_pb2 import Log
 from foxglove_schemas_protobuf.SceneUpdate_pb2 import SceneUpdate
 from google.protobuf import descriptor_pb2, descriptor_pool, message_factory
 from google.protobuf.message import DecodeError
+from mcap.data_stream import ReadDataStream
 from mcap.reader import StreamReader, make_reader
-from mcap.records import Attachment, Channel, Message, Metadata, Schema
+from mcap.records import Attachment, Channel, Chunk, Message, Metadata, Schema
 from mcap.writer import CompressionType, Writer
 from mcap_protobuf.schema import build_file_descriptor_set
 
@@ -419,9 +423,56 @@ def encode_frame_transforms(ns: np.ndarray, poses: np.ndarray) -> list[bytes]:
     return [data[a:b] for a, b in zip(starts.tolist(), ends.tolist())]
 
 
+@cache
+def _tf_dtype(ts_len: int) -> tuple[np.dtype, list[tuple[str, np.ndarray]]]:
+    """The bytes of a /tf message as :func:`encode_frame_transforms` writes it, with timestamps of
+    ``ts_len`` bytes (the varints of the seconds and nanoseconds with their tags), and its constant pieces:
+    per transform the field tags and lengths, the timestamp (not decoded: the poses do not need it) and the
+    tail (frame ids, translation, rotation)."""
+    fields, consts = [], []
+    for j, (tail, tail_consts) in enumerate(_tf_tails()):
+        head = np.array([0x0A, 2 + ts_len + tail.itemsize, 0x0A, ts_len], dtype=np.uint8)
+        fields += [(f"h{j}", np.uint8, (4,)), (f"s{j}", np.uint8, (ts_len,))]
+        consts.append((f"h{j}", head))
+        for name in tail.names:
+            sub = tail.fields[name][0]
+            fields.append((f"t{j}{name}", sub))
+        consts += [(f"t{j}{name}", value) for name, value in tail_consts]
+    return np.dtype(fields), consts
+
+
+def _decode_tf_fixed(messages: Sequence[bytes]) -> np.ndarray | None:
+    """(n, 5, 7) poses of /tf messages that have exactly the layout :func:`encode_frame_transforms` writes,
+    decoded in bulk (messages of one length share their timestamps' length); None if one does not."""
+    n = len(messages)
+    lengths = np.fromiter(map(len, messages), dtype=np.int64, count=n)
+    fixed = sum(4 + tail.itemsize for tail, _ in _tf_tails())
+    out = np.empty((n, 1 + len(WHEEL_FRAMES), 7))
+    for length in np.unique(lengths).tolist():
+        ts_len, rest = divmod(length - fixed, 1 + len(WHEEL_FRAMES))
+        if rest or ts_len < 4 or 2 + ts_len + max(t.itemsize for t, _ in _tf_tails()) > 127:
+            return None
+        dtype, consts = _tf_dtype(ts_len)
+        rows = np.flatnonzero(lengths == length)
+        a = np.frombuffer(b"".join([messages[i] for i in rows.tolist()]), dtype=dtype)
+        if not all((a[name] == value).all() for name, value in consts):
+            return None
+        for j in range(1 + len(WHEEL_FRAMES)):
+            for k in range(7):
+                out[rows, j, k] = a[f"t{j}d{k}"]
+    return out
+
+
 def decode_frame_transforms(messages: Sequence[bytes]) -> np.ndarray:
-    """(n, 5, 7) poses x, y, z, qx, qy, qz, qw of chassis, fl_wheel ... rr_wheel from /tf messages."""
+    """(n, 5, 7) poses x, y, z, qx, qy, qz, qw of chassis, fl_wheel ... rr_wheel from /tf messages: in
+    bulk when they have the layout this module writes, else message by message with the Protobuf parser.
+
+    ``messages``: the payloads of the /tf messages.
+    """
     frames = (BODY_FRAME, *WHEEL_FRAMES)
+    fixed = _decode_tf_fixed(messages) if len(messages) else None
+    if fixed is not None:
+        return fixed
     out = np.zeros((len(messages), len(frames), 7))
     for i, data in enumerate(messages):
         try:
@@ -818,13 +869,19 @@ def write_record(record: RunRecord, path: str | Path, **options) -> Path:
 
 @dataclass
 class _Contents:
-    """What a file holds, by topic, in file order."""
+    """What a file holds, by topic, in file order: the payloads and log times [ns] of the messages."""
 
     channels: dict[str, tuple[Channel, Schema | None]] = field(default_factory=dict)
-    messages: dict[str, list[Message]] = field(default_factory=dict)
+    messages: dict[str, list[bytes]] = field(default_factory=dict)
+    log_times: dict[str, list[int]] = field(default_factory=dict)
     metadata: dict[str, dict[str, str]] = field(default_factory=dict)
     attachments: list[Attachment] = field(default_factory=list)
     truncated: str = ""                        # why a linear scan stopped early ("" if the file is complete)
+
+    def add_channel(self, channel: Channel, schema: Schema | None) -> None:
+        self.channels.setdefault(channel.topic, (channel, schema))
+        self.messages.setdefault(channel.topic, [])
+        self.log_times.setdefault(channel.topic, [])
 
 
 def _check_file(path: Path) -> None:
@@ -838,29 +895,87 @@ def _check_file(path: Path) -> None:
         raise DataFileError(f"{path}: not an MCAP file (it does not start with the MCAP magic bytes)")
 
 
-def _read_finished(path: Path) -> _Contents:
-    """Read a complete file with the seeking reader (needs the footer and summary section)."""
+# the message records of a chunk: opcode, record length; then channel id, sequence, log time, publish time
+_RECORD_HEAD = struct.Struct("<BQ")
+_MESSAGE_HEAD = struct.Struct("<HIQ")
+_MESSAGE_HEAD_SIZE = 22
+
+
+def _chunk_records(chunk: Chunk) -> bytes:
+    """The uncompressed records of a chunk, as mcap's own reader decompresses them."""
+    if chunk.compression == "lz4":
+        return lz4.frame.decompress(chunk.data)
+    if chunk.compression == "zstd":
+        return zstandard.decompress(chunk.data, chunk.uncompressed_size)
+    if chunk.compression == "":
+        return chunk.data
+    raise mcap.exceptions.McapError(f"unknown chunk compression {chunk.compression!r}")
+
+
+def _split_messages(records: bytes, wanted: dict[int, tuple[list, list]]) -> None:
+    """Append the payload and log time of every message record in ``records`` (a chunk's records) on a
+    channel of ``wanted`` (channel id -> (payloads, log times)). Other records (schemas, channels) and
+    channels are skipped; mcap's reader builds a record object per message, which costs most of a read."""
+    pos, end = 0, len(records)
+    record_head, message_head = _RECORD_HEAD.unpack_from, _MESSAGE_HEAD.unpack_from
+    while pos < end:
+        op, length = record_head(records, pos)
+        pos += 9
+        if op == 0x05:  # Opcode.MESSAGE
+            channel, _seq, log_time = message_head(records, pos)
+            dst = wanted.get(channel)
+            if dst is not None:
+                dst[0].append(records[pos + _MESSAGE_HEAD_SIZE:pos + length])
+                dst[1].append(log_time)
+        pos += length
+    if pos != end:
+        raise mcap.exceptions.McapError("a chunk's last record runs past its end")
+
+
+def _read_finished(path: Path, keep=None) -> _Contents:
+    """Read a complete file with the seeking reader (needs the footer and summary section): the messages of
+    the channels ``keep(topic, schema)`` is true for (None: all), chunk by chunk in file order. The chunks
+    are found by the summary's chunk index and split into messages here; a file without chunks (or whose
+    chunks do not hold the messages its statistics count) is read through mcap's message iterator."""
     out = _Contents()
     with open(path, "rb") as f:
         reader = make_reader(f)
         summary = reader.get_summary()
         if summary is None:
             raise mcap.exceptions.McapError("file has no summary section")
-        for ch in summary.channels.values():
-            out.channels[ch.topic] = (ch, summary.schemas.get(ch.schema_id))
-            out.messages[ch.topic] = []
-        for _schema, ch, msg in reader.iter_messages(log_time_order=False):
-            out.messages[ch.topic].append(msg)
+        wanted = {}
+        for cid, ch in summary.channels.items():
+            schema = summary.schemas.get(ch.schema_id)
+            out.add_channel(ch, schema)
+            if keep is None or keep(ch.topic, schema):
+                wanted[cid] = (out.messages[ch.topic], out.log_times[ch.topic])
+        stats = summary.statistics
+        fast = bool(summary.chunk_indexes)
+        if fast:
+            for index in sorted(summary.chunk_indexes, key=lambda c: c.chunk_start_offset):
+                f.seek(index.chunk_start_offset + 1 + 8)
+                _split_messages(_chunk_records(Chunk.read(ReadDataStream(f))), wanted)
+            fast = stats is None or all(len(wanted[c][0]) == stats.channel_message_counts.get(c, 0) for c in wanted)
+        if not fast:
+            for datas, times in wanted.values():
+                datas.clear()
+                times.clear()
+            topics = [summary.channels[c].topic for c in wanted]
+            for _schema, ch, msg in reader.iter_messages(topics=topics, log_time_order=False):
+                out.messages[ch.topic].append(msg.data)
+                out.log_times[ch.topic].append(msg.log_time)
         for m in reader.iter_metadata():
             out.metadata[m.name] = dict(m.metadata)
         out.attachments = list(reader.iter_attachments())
     return out
 
 
-def _scan(path: Path) -> _Contents:
+def _scan(path: Path, keep=None) -> _Contents:
     """Linear scan of every record up to the first damaged or missing one (a killed writer leaves a file
-    without footer, possibly ending in the middle of a chunk)."""
+    without footer, possibly ending in the middle of a chunk); the messages of the channels ``keep(topic,
+    schema)`` is true for (None: all)."""
     out = _Contents()
+    kept: set[int] = set()
     schemas: dict[int, Schema] = {}
     channels: dict[int, Channel] = {}
     with open(path, "rb") as f:
@@ -870,12 +985,14 @@ def _scan(path: Path) -> _Contents:
                     schemas[rec.id] = rec
                 elif isinstance(rec, Channel):
                     channels[rec.id] = rec
-                    out.channels.setdefault(rec.topic, (rec, schemas.get(rec.schema_id)))
-                    out.messages.setdefault(rec.topic, [])
+                    out.add_channel(rec, schemas.get(rec.schema_id))
+                    if keep is None or keep(rec.topic, schemas.get(rec.schema_id)):
+                        kept.add(rec.id)
                 elif isinstance(rec, Message):
                     ch = channels.get(rec.channel_id)
-                    if ch is not None:
-                        out.messages[ch.topic].append(rec)
+                    if ch is not None and rec.channel_id in kept:
+                        out.messages[ch.topic].append(rec.data)
+                        out.log_times[ch.topic].append(rec.log_time)
                 elif isinstance(rec, Metadata):
                     out.metadata[rec.name] = dict(rec.metadata)
                 elif isinstance(rec, Attachment):
@@ -899,13 +1016,15 @@ def _has_footer(path: Path) -> bool:
         return f.read() == _MCAP_MAGIC
 
 
-def _contents(path: Path) -> _Contents:
+def _contents(path: Path, keep=None) -> _Contents:
+    """The contents of a file, finished or not; ``keep(topic, schema)``: whether to read a channel's messages
+    (None: every channel's)."""
     try:
-        return _read_finished(path)
+        return _read_finished(path, keep)
     except Exception:  # noqa: BLE001
         # no valid footer/summary (the writer was killed): the seeking reader raises McapError, EOFError,
         # struct.error or others depending on where the file ends; scan what is there instead
-        contents = _scan(path)
+        contents = _scan(path, keep)
         if not contents.truncated:
             contents.truncated = "the seeking reader could not open the file"
         return contents
@@ -922,7 +1041,7 @@ def read_metadata(path: str | Path) -> dict[str, dict[str, str]]:
     return _contents(path).metadata
 
 
-def read_recording(path: str | Path) -> RunRecord:
+def read_recording(path: str | Path, signals: Sequence[str] | None = None) -> RunRecord:
     """Read a recording written by :class:`McapRecorder` back into a ``RunRecord``.
 
     A finished file reads back exactly as written (values, times, metadata, summary, URDF). A file whose
@@ -933,13 +1052,16 @@ def read_recording(path: str | Path) -> RunRecord:
     Raises ``DataFileError`` (naming the file and the cause) for a missing file, a file that is not MCAP,
     an MCAP without the records of a suspopt recording, or a recording of another format version.
 
-    ``path``: the MCAP file.
+    ``path``: the MCAP file; ``signals``: the signals to read (None: all of them); the record then holds
+    only these (with the times and the body and wheel poses), and the sample channels that hold none of
+    them are not read at all. A signal the recording does not hold is a ``DataFileError``.
     """
     path = Path(path)
     _check_file(path)
-    contents = _contents(path)
+    keep = _SampleChannels(None if signals is None else tuple(signals))
+    contents = _contents(path, keep)
     try:
-        return _assemble(contents)
+        return _assemble(contents, keep)
     except DataFileError as e:
         raise DataFileError(f"{path}: {e}") from None
     except (ValueError, KeyError, TypeError, json.JSONDecodeError) as e:
@@ -989,17 +1111,31 @@ def _require(contents: _Contents, topic: str, schema_name: str) -> tuple[list[by
         got = schema.name if schema is not None else None
         raise DataFileError(f"channel {topic!r} has encoding {ch.message_encoding!r} and schema {got!r}, "
                             f"expected 'protobuf' and {schema_name!r}")
-    return [m.data for m in contents.messages[topic]], schema
+    return contents.messages[topic], schema
+
+
+@lru_cache(maxsize=32)
+def _declared_layout(schema_data: bytes, schema_name: str) -> tuple[type, _FixedLayout] | None:
+    """The message class and wire layout a signal channel's schema declares (None: it declares no suspopt
+    messages); the recordings of a job share their schemas, so each is built once per process."""
+    fds = descriptor_pb2.FileDescriptorSet.FromString(schema_data)
+    fdp = next((f for f in fds.file if f.package == PACKAGE), None)
+    if fdp is None:
+        return None
+    cls = _classes(fdp)[schema_name.rsplit(".", 1)[1]]
+    return cls, _FixedLayout(cls.DESCRIPTOR)
+
+
+def _schema_layout(schema: Schema, topic: str) -> tuple[type, _FixedLayout]:
+    declared = _declared_layout(bytes(schema.data), schema.name)
+    if declared is None:
+        raise DataFileError(f"{topic}: the schema declares no {PACKAGE} messages")
+    return declared
 
 
 def _signal_values(datas: list[bytes], schema: Schema, topic: str) -> dict[str, np.ndarray]:
     """Field path -> (n,) values of one signal channel, decoded with the descriptor the file declares."""
-    fds = descriptor_pb2.FileDescriptorSet.FromString(schema.data)
-    fdp = next((f for f in fds.file if f.package == PACKAGE), None)
-    if fdp is None:
-        raise DataFileError(f"{topic}: the schema declares no {PACKAGE} messages")
-    cls = _classes(fdp)[schema.name.rsplit(".", 1)[1]]
-    layout = _FixedLayout(cls.DESCRIPTOR)
+    cls, layout = _schema_layout(schema, topic)
     values = layout.decode(datas)
     if values is None:
         values = _decode_generic(cls, layout.paths, datas, topic)
@@ -1020,7 +1156,45 @@ def _course(datas: list[bytes]) -> tuple[np.ndarray, np.ndarray]:
     return cones, path
 
 
-def _assemble(contents: _Contents) -> RunRecord:
+# the channels a record is made of (the events come from the summary metadata)
+_SAMPLE_TOPICS = (TOPIC_STATE, TOPIC_DRIVER, TOPIC_WHEELS, TOPIC_TF, TOPIC_SCENE)
+
+
+def _channel_signals(topic: str, schema: Schema | None) -> list[str] | None:
+    """The signals a sample channel's schema declares (per-wheel ones by name), None if it declares no
+    suspopt message (the reader then reports the channel as it finds it)."""
+    if schema is None or schema.encoding != "protobuf":
+        return None
+    try:
+        declared = _declared_layout(bytes(schema.data), schema.name)
+    except (DecodeError, KeyError, TypeError, ValueError):
+        return None
+    if declared is None:
+        return None
+    paths = declared[1].paths
+    return [p.split(".", 1)[1] for p in paths if "." in p] if topic == TOPIC_WHEELS else [p for p in paths if p != "t"]
+
+
+class _SampleChannels:
+    """Which channels a record of the signals ``only`` (None: all) needs: the state (it has the times), the
+    transforms and the scene always, the driver and wheel channels when they hold one of ``only``."""
+
+    def __init__(self, only: tuple[str, ...] | None):
+        self.only = only
+
+    def __call__(self, topic: str, schema: Schema | None) -> bool:
+        if topic not in _SAMPLE_TOPICS:
+            return False
+        if self.only is None or topic not in (TOPIC_DRIVER, TOPIC_WHEELS):
+            return True
+        names = _channel_signals(topic, schema)
+        return names is None or any(k in names for k in self.only)
+
+
+def _assemble(contents: _Contents, keep: _SampleChannels | None = None) -> RunRecord:
+    """The record of a file's contents, with the signals ``keep.only`` (None: all)."""
+    keep = keep or _SampleChannels(None)
+    only = keep.only
     _check_format(contents)
     h = contents.metadata[META_HEADER]
     run = contents.metadata.get(META_RUN, {})
@@ -1039,34 +1213,45 @@ def _assemble(contents: _Contents) -> RunRecord:
     tf_msgs, _ = _require(contents, TOPIC_TF, SCHEMA_TF)
     has_driver = TOPIC_DRIVER in contents.channels
     driver_msgs, driver_schema = _require(contents, TOPIC_DRIVER, SCHEMA_DRIVER) if has_driver else ([], None)
-    lists = [state_msgs, wheel_msgs, tf_msgs] + ([driver_msgs] if has_driver else [])
-    counts = [len(x) for x in lists]
+    topics = [TOPIC_STATE, TOPIC_WHEELS, TOPIC_TF] + ([TOPIC_DRIVER] if has_driver else [])
+    read = {tp: keep(tp, contents.channels[tp][1]) for tp in topics}
+    if only is not None:
+        held = {k for tp in (TOPIC_STATE, TOPIC_DRIVER, TOPIC_WHEELS) if tp in contents.channels
+                for k in _channel_signals(tp, contents.channels[tp][1]) or []}
+        missing = [k for k in only if k not in held]
+        if missing:
+            raise DataFileError(f"the recording holds no signal {', '.join(map(repr, missing))}")
+    topics = [tp for tp in topics if read[tp]]
+    counts = [len(contents.messages[tp]) for tp in topics]
     if not contents.truncated and len(set(counts)) != 1:
         raise DataFileError(f"sample channels hold different numbers of messages: {counts}")
     # a killed writer may have cut a sample between its channels: keep the samples complete on all of them
     n = min(counts)
-    topics = [TOPIC_STATE, TOPIC_WHEELS, TOPIC_TF] + ([TOPIC_DRIVER] if has_driver else [])
-    log_times = np.array([m.log_time for m in contents.messages[TOPIC_STATE][:n]], dtype=np.int64)
+    log_times = np.array(contents.log_times[TOPIC_STATE][:n], dtype=np.int64)
     for topic in topics[1:]:
-        if not np.array_equal(log_times, [m.log_time for m in contents.messages[topic][:n]]):
+        if not np.array_equal(log_times, contents.log_times[topic][:n]):
             raise DataFileError(f"{topic} and {TOPIC_STATE} are not sampled at the same times")
 
     state = _signal_values(state_msgs[:n], state_schema, TOPIC_STATE)
     t = state.pop("t")
     signals = dict(state)
-    if has_driver:
+    if has_driver and read[TOPIC_DRIVER]:
         driver = _signal_values(driver_msgs[:n], driver_schema, TOPIC_DRIVER)
         driver.pop("t")
         signals.update(driver)
-    wheel = _signal_values(wheel_msgs[:n], wheel_schema, TOPIC_WHEELS)
-    wheel.pop("t")
-    names = list(dict.fromkeys(p.split(".", 1)[1] for p in wheel))
-    for name in names:
-        signals[name] = np.column_stack([wheel[f"{w}.{name}"] for w in WHEELS]) if n else np.zeros((0, len(WHEELS)))
+    if read[TOPIC_WHEELS]:
+        wheel = _signal_values(wheel_msgs[:n], wheel_schema, TOPIC_WHEELS)
+        wheel.pop("t")
+        names = list(dict.fromkeys(p.split(".", 1)[1] for p in wheel))
+        for name in names:
+            signals[name] = (np.column_stack([wheel[f"{w}.{name}"] for w in WHEELS]) if n
+                             else np.zeros((0, len(WHEELS))))
     # the simulation's order of signals (the channel metadata keeps it; else the header's unit order)
     stored = contents.channels[TOPIC_STATE][0].metadata.get("signals")
     order = json.loads(stored) if stored else list(header.units)
     order = [k for k in order if k in signals] + [k for k in signals if k not in order]
+    if only is not None:
+        order = [k for k in order if k in only]
     signals = {k: signals[k] for k in order}
     poses = decode_frame_transforms(tf_msgs[:n]) if n else np.zeros((0, 5, 7))
 

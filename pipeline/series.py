@@ -257,7 +257,10 @@ def run_recorded(task: dict) -> dict:
     absent or None: the manoeuvre's own); the vehicle may also be a Vehicle object (already in its load
     state). A run that fails (a plausibility guard, a blow-up, a set the
     full car cannot run) is reported, not raised: its summary says ``failed`` and the ``error``, with the
-    metrics of its recording up to the failure when it has one."""
+    metrics of its recording up to the failure when it has one. A cross-fidelity ride run (``ride`` true)
+    that completed also returns ``ride``: :func:`ride_essentials` of its record.
+
+    ``task``: the run, as above."""
     from fullcar_bullet import run_manoeuvre
     from lumped.errors import SuspoptError
     from pipeline.mcap_io import McapRecorder, read_recording
@@ -281,7 +284,36 @@ def run_recorded(task: dict) -> dict:
     else:
         summary = record.summary
     simulated = float(record.t[-1] - record.t[0]) if record is not None and record.t.size else 0.0
-    return {"summary": jsonable(summary), "wall_time_s": time.perf_counter() - t0, "simulated_s": simulated}
+    out = {"summary": jsonable(summary), "wall_time_s": time.perf_counter() - t0, "simulated_s": simulated}
+    if task.get("ride") and not summary.get("failed"):
+        # what the cross-fidelity comparison reads of the run, so that it need not read the recording
+        out["ride"] = ride_essentials(record)
+    return out
+
+
+def ride_essentials(record):
+    """The part of a full-car ride ``record`` (a RunRecord; so is the result) that
+    :func:`fullcar_bullet.ride_compare.compare_ride` reads: the header without the course and the URDF and
+    with only the manoeuvre of its metadata, the times [s], the signals of ``RIDE_SIGNALS``, the body poses
+    (x, y, z [m], quaternion x, y, z, w), the summary; the manoeuvre and the summary as plain data (what
+    the recording's JSON gives back). A worker hands this back in place of the whole record (a fraction
+    of its samples), and a record read back from the run's recording reduces to the same, bit for bit.
+    """
+    from dataclasses import replace
+
+    import numpy as np
+
+    from fullcar_bullet.ride_compare import RIDE_SIGNALS
+    from fullcar_bullet.run_record import RunRecord
+    from pipeline.plain import jsonable
+
+    header = replace(record.header, path=np.zeros((0, 2)), cones=np.zeros((0, 2)), urdf="",
+                     metadata={"manoeuvre": jsonable(record.header.metadata["manoeuvre"])})
+    n = len(record.t)
+    return RunRecord(header=header, t=np.array(record.t, dtype=np.float64),
+                     signals={k: np.array(record.signals[k], dtype=np.float64) for k in RIDE_SIGNALS},
+                     body_pose=np.array(record.body_pose, dtype=np.float64), wheel_poses=np.zeros((n, 0, 7)),
+                     summary=jsonable(record.summary), events=[])
 
 
 def warm() -> None:

@@ -435,3 +435,82 @@ def test_bad_blocks_are_rejected(tmp_path):
     # the rejected blocks left no trace: the file holds the two good blocks (no end(): kept as .partial)
     back = read_recording(tmp_path / "run.mcap.partial")
     assert np.array_equal(back.t, np.concatenate([second.t, second.t + 1.0]))
+
+
+@pytest.mark.parametrize("compression", ["lz4", "zstd", "none"])
+def test_the_chunk_reader_gives_what_mcaps_reader_gives(tmp_path, compression):
+    """The reader splits the chunks into messages itself (mcap's reader builds a record object per message,
+    most of a read's cost): every channel's payloads and log times, in file order, are what mcap's own
+    message iterator gives, for each chunk compression and with many chunks."""
+    record = synthetic_record("baseline", duration=4.0, sample_dt=0.005)
+    record.events.append({"t": 1.25, "kind": "cone_hit", "cone": 7})
+    path = _stream(record, tmp_path / "run.mcap", compression=compression, chunk_size=16 * 1024)
+    contents = mcap_io._read_finished(path)
+    expected: dict[str, tuple[list, list]] = {}
+    with open(path, "rb") as f:
+        reader = make_reader(f)
+        assert len(reader.get_summary().chunk_indexes) > 5
+        for _schema, channel, message in reader.iter_messages(log_time_order=False):
+            datas, times = expected.setdefault(channel.topic, ([], []))
+            datas.append(message.data)
+            times.append(message.log_time)
+    assert set(expected) == {TOPIC_STATE, TOPIC_DRIVER, TOPIC_WHEELS, TOPIC_TF, TOPIC_SCENE, TOPIC_EVENTS}
+    for topic, (datas, times) in expected.items():
+        assert contents.messages[topic] == datas and contents.log_times[topic] == times, topic
+    back = read_recording(path)
+    _assert_same_run(back, record)
+    assert back.summary == record.summary and back.events == record.events
+
+
+def test_frame_transforms_decode_in_bulk_as_the_protobuf_parser_does():
+    """/tf messages in the layout this module writes are decoded in bulk, with timestamps of every varint
+    length (0 s, nanoseconds 0, hours); the same messages as the protobuf library writes them (it leaves out
+    zero fields, so they have another layout) are decoded message by message, with the same poses."""
+    from foxglove_schemas_protobuf.FrameTransforms_pb2 import FrameTransforms
+
+    rng = np.random.default_rng(3)
+    ns = np.array([0, 1, 127, 128, 999_999_999, 1_000_000_000, 1_000_000_001, 3_600_123_456_789, 86_400 * 10**9])
+    poses = rng.normal(size=(len(ns), 5, 7))
+    poses[2, 1, 0] = 0.0  # a zero the protobuf library leaves out
+    messages = mcap_io.encode_frame_transforms(ns, poses)
+    assert mcap_io._decode_tf_fixed(messages) is not None
+    assert np.array_equal(mcap_io.decode_frame_transforms(messages), poses)
+    parsed = [FrameTransforms.FromString(m) for m in messages]
+    for m, t in zip(parsed, ns.tolist()):
+        assert all(tf.timestamp.ToNanoseconds() == t for tf in m.transforms)
+        assert [tf.child_frame_id for tf in m.transforms] == ["chassis", "fl_wheel", "fr_wheel", "rl_wheel", "rr_wheel"]
+    canonical = [m.SerializeToString() for m in parsed]
+    assert canonical != messages and mcap_io._decode_tf_fixed(canonical) is None
+    assert np.array_equal(mcap_io.decode_frame_transforms(canonical), poses)
+    with pytest.raises(DataFileError, match="/tf: message 0 is not a valid"):
+        mcap_io.decode_frame_transforms([b"\x0a\xff"])
+
+
+def test_a_subset_of_signals_reads_only_what_it_needs(tmp_path):
+    """``read_recording(signals=...)`` gives those signals, the times and the poses exactly as the whole
+    read does, without reading the driver and wheel channels when the signals are not on them; a signal the
+    recording does not hold is an error naming it. A cut file reads the same way."""
+    record = synthetic_record("baseline", duration=3.0)
+    path = _stream(record, tmp_path / "run.mcap")
+    whole = read_recording(path)
+    for signals in (("x", "roll"), ("roll", "Fz"), ("steer_handwheel",), ()):
+        part = read_recording(path, signals=signals)
+        assert list(part.signals) == [k for k in whole.signals if k in signals]
+        for k in signals:
+            assert np.array_equal(part[k], whole[k]), k
+        assert np.array_equal(part.t, whole.t) and np.array_equal(part.body_pose, whole.body_pose)
+        assert np.array_equal(part.wheel_poses, whole.wheel_poses)
+        assert part.summary == whole.summary and part.header.metadata == whole.header.metadata
+    keep = mcap_io._SampleChannels(("x", "roll"))
+    contents = mcap_io._contents(path, keep)
+    assert contents.messages[TOPIC_STATE] and contents.messages[TOPIC_TF]
+    assert not contents.messages[TOPIC_WHEELS] and not contents.messages[TOPIC_DRIVER]
+    assert not contents.messages[TOPIC_EVENTS]
+    with pytest.raises(DataFileError, match=r"run.mcap: the recording holds no signal 'nope'"):
+        read_recording(path, signals=("roll", "nope"))
+    cut = tmp_path / "cut.mcap"
+    data = path.read_bytes()
+    cut.write_bytes(data[: len(data) * 2 // 3])
+    part, full = read_recording(cut, signals=("roll",)), read_recording(cut)
+    assert part.summary["recovered"] and 0 < len(part.t) == len(full.t)
+    assert np.array_equal(part["roll"], full["roll"]) and np.array_equal(part.body_pose, full.body_pose)

@@ -114,3 +114,33 @@ def test_friction_override_reaches_the_tyres_and_the_recording():
     assert runs[0.3].summary["peak_ay"] < 0.35 * 9.81 < runs[None].summary["peak_ay"]
     with pytest.raises(ValueError, match="friction"):
         run_manoeuvre("iso3888_2", SuspensionSet("initial"), dt=2e-3, shorten=0.1, friction=-1.0)
+
+
+def test_a_ride_run_hands_back_what_its_recording_gives(tmp_path):
+    """A cross-fidelity ride run (``ride`` in the task) returns what compare_ride reads of it
+    (pipeline.series.ride_essentials), so the job need not read the recording; that data equals, bit for
+    bit, what the recording reads back to, and the comparison made from either is the same."""
+    import numpy as np
+
+    from fullcar_bullet.ride_compare import RIDE_SIGNALS, compare_ride
+    from lumped.vehicle.suspension_set import SuspensionSet
+    from pipeline.series import ride_essentials, run_recorded
+
+    sset = SuspensionSet("initial")
+    task = {"manoeuvre": "ride_iso8608", "set": sset.to_dict(), "vehicle": "", "load_state": "half", "dt": 0.001,
+            "shorten": 0.1, "seed": None, "mcap": str(tmp_path / "ride.mcap"), "ride": True}
+    res = run_recorded(task)
+    assert not res["summary"].get("failed")
+    given, read = res["ride"], ride_essentials(read_recording(tmp_path / "ride.mcap", signals=RIDE_SIGNALS))
+    assert list(given.signals) == list(read.signals) == list(RIDE_SIGNALS)
+    assert len(given.t) > 1000 and np.array_equal(given.t, read.t)
+    for k in RIDE_SIGNALS:
+        assert given[k].dtype == np.float64 and np.array_equal(given[k], read[k]), k
+    assert np.array_equal(given.body_pose, read.body_pose)
+    assert given.summary == read.summary == res["summary"]
+    for f in ("manoeuvre", "suspension", "dt", "sample_dt", "units", "vehicle_box", "wheel_radius", "wheel_width",
+              "metadata", "urdf"):
+        assert getattr(given.header, f) == getattr(read.header, f), f
+    blocks = [compare_ride([sset], None, "ride_iso8608", load_states=["half"], shorten=0.1,
+                           records={("initial", "half"): r}) for r in (given, read)]
+    assert blocks[0] == blocks[1]
