@@ -43,6 +43,7 @@ from pipeline.outputs import (
     OutputLock,
     file_digest,
     file_stem,
+    freeze_json,
     prepare_out_dir,
     unique_stems,
     write_json,
@@ -92,6 +93,7 @@ class _State:
                     "missing": [], "reused": [], "failed_runs": [], "timings_s": {}, "error": None}
         self.expected: list[str] = []
         self.previous = previous or {}  # the summary of the earlier run in this folder (resume)
+        self.frozen: dict = {}  # final parts of the document, serialised once (pipeline.outputs.dumps_json)
 
     def expect(self, *paths: str):
         self.expected.extend(paths)
@@ -112,16 +114,22 @@ class _State:
         return bool(old and old.get("status") == "complete" and old.get("inputs") == inputs and path.is_file()
                     and path.stat().st_size == old.get("bytes") and file_digest(path) == old.get("sha256"))
 
-    def save(self):
+    def freeze(self, *keys: str) -> None:
+        """Serialise the part of the document at ``keys`` (e.g. "cross_fidelity", the ride) once: it is final,
+        and the later saves take its text (the final save serialises the whole document again)."""
+        path, entry = freeze_json(self.doc, *keys)
+        self.frozen[path] = entry
+
+    def save(self, final: bool = False):
         done = {r for r, f in self.doc["files"].items() if f["status"] == "complete"}
         self.doc["missing"] = [p for p in self.expected if p not in done or not (self.out / p).is_file()]
         self.doc["timings_s"]["total"] = time.perf_counter() - self.t0
-        write_json(self.out / "summary.json", self.doc)
+        write_json(self.out / "summary.json", self.doc, None if final else self.frozen)
 
     def finish(self, status: str, error: str | None = None):
         self.doc["status"] = status
         self.doc["error"] = error
-        self.save()
+        self.save(final=True)
 
 
 def _case_entry(result: CaseResult, doc: dict, out_rel: str) -> dict:
@@ -703,6 +711,7 @@ def _cross_fidelity(config: RunConfig, out: Path, state: _State, display, sets, 
                 state.doc["outputs"]["figures"].append(rel)
                 state.add_file(rel, _digest(m, [state.doc["files"][r]["sha256"] for r in rels.values()], runs.code))
         doc[m] = block
+        state.freeze("cross_fidelity", m)
         bar.advance(1, m)
         state.save()
     bar.done(f"{len(config.ride)} ride comparison(s)")

@@ -75,8 +75,9 @@ from foxglove_schemas_protobuf.SceneUpdate_pb2 import SceneUpdate
 from google.protobuf import descriptor_pb2, descriptor_pool, message_factory
 from google.protobuf.message import DecodeError
 from mcap.data_stream import ReadDataStream
+from mcap.opcode import Opcode
 from mcap.reader import StreamReader, make_reader
-from mcap.records import Attachment, Channel, Chunk, Message, Metadata, Schema
+from mcap.records import Attachment, Channel, Chunk, Message, MessageIndex, Metadata, Schema
 from mcap.writer import CompressionType, Writer
 from mcap_protobuf.schema import build_file_descriptor_set
 
@@ -611,6 +612,90 @@ def _log_message(event: dict) -> bytes:
 # Writer
 
 
+_MESSAGE_RECORD = struct.Struct("<BQHIQQ")  # opcode, record length, channel id, sequence, log and publish time
+
+
+class _MessageIndex(MessageIndex):
+    """A chunk's message index for one channel, written as mcap's ``MessageIndex`` writes it (the same
+    bytes), its (log time, offset) pairs packed in one call instead of two calls a message."""
+
+    def write(self, stream) -> None:
+        stream.start_record(Opcode.MESSAGE_INDEX)
+        stream.write2(self.channel_id)
+        stream.write4(len(self.records) * 16)
+        stream.write(np.array(self.records, dtype=np.uint64).reshape(-1).astype("<u8").tobytes())
+        stream.finish_record()
+
+
+class _Writer(Writer):
+    """mcap's ``Writer`` with :meth:`add_messages`: a block's messages at once, each written as
+    ``add_message`` writes it (the same file, byte for byte). ``add_message`` costs about 10 us a message in
+    Python (a record object, a record builder call per field, the statistics and index updates one by one);
+    a 20 s ride run writes 43,000 messages. The bulk path keeps mcap's chunk builder, indexes, statistics
+    and chunk boundaries, through the writer's private state (mcap 1.6); when that is not there (another
+    mcap version), it calls ``add_message`` for each message."""
+
+    def add_messages(self, channels: Sequence[int], log_times: Sequence[int], datas: Sequence[bytes],
+                     sequences: Sequence[int]) -> None:
+        """Add messages in order, as ``add_message(channels[i], log_times[i], datas[i], log_times[i],
+        sequences[i])`` would one by one (the publish time is the log time).
+
+        ``channels``: channel ids; ``log_times``: log times [ns]; ``datas``: payloads; ``sequences``: the
+        messages' sequence numbers.
+        """
+        builder = getattr(self, "_Writer__chunk_builder", None)
+        stats = getattr(self, "_Writer__statistics", None)
+        limit = getattr(self, "_Writer__chunk_size", None)
+        finalize = getattr(self, "_Writer__finalize_chunk", None)
+        writer = getattr(builder, "record_writer", None)
+        if builder is None or stats is None or limit is None or finalize is None \
+                or not hasattr(writer, "_buffer") or not hasattr(builder, "message_indices"):
+            for ch, t, d, q in zip(channels, log_times, datas, sequences):
+                self.add_message(ch, t, d, t, q)
+            return
+        if not len(log_times):
+            return
+        counts = stats.channel_message_counts
+        stats.message_start_time = (min(log_times) if stats.message_count == 0
+                                    else min(stats.message_start_time, min(log_times)))
+        stats.message_end_time = max(stats.message_end_time, max(log_times))
+        stats.message_count += len(log_times)
+        pack = _MESSAGE_RECORD.pack
+        start = 0
+        while start < len(log_times):
+            # the messages up to the one that fills the chunk (add_message then finalises it)
+            pieces = []
+            indices = builder.message_indices
+            buffer = builder.record_writer._buffer  # a new one after each chunk
+            pos = buffer.tell()
+            first = builder.num_messages == 0
+            lo = hi = log_times[start]
+            end = start
+            n = len(log_times)
+            while end < n:
+                ch, t, d = channels[end], log_times[end], datas[end]
+                index = indices.get(ch)
+                if index is None:
+                    index = indices[ch] = _MessageIndex(channel_id=ch, records=[])
+                index.records.append((t, pos))
+                pieces.append(pack(0x05, 22 + len(d), ch, sequences[end], t, t))
+                pieces.append(d)
+                pos += 31 + len(d)
+                counts[ch] += 1
+                lo = t if t < lo else lo
+                hi = t if t > hi else hi
+                end += 1
+                if pos > limit:
+                    break
+            buffer.write(b"".join(pieces))
+            builder.message_start_time = lo if first else min(builder.message_start_time, lo)
+            builder.message_end_time = max(builder.message_end_time, hi)
+            builder.num_messages += end - start
+            if builder.count > limit:
+                finalize()
+            start = end
+
+
 class McapRecorder:
     """Writes a full-car run to an MCAP file as it happens (implements ``fullcar_bullet.run_record.Recorder``).
 
@@ -676,7 +761,7 @@ class McapRecorder:
         # read_recording), a run interrupted before end() <name>.partial
         self._tmp = partial_path(self.path)
         self._file = open(self._tmp, "wb")     # closed in close()
-        w = self._writer = Writer(self._file, chunk_size=self.chunk_size, compression=self._compression)
+        w = self._writer = _Writer(self._file, chunk_size=self.chunk_size, compression=self._compression)
         prov = provenance()
         w.start(profile="", library=f"suspopt {prov['software_version']} (pipeline.mcap_io)")
         w.add_metadata(META_PROVENANCE, {"format": FORMAT, **prov,
@@ -733,12 +818,11 @@ class McapRecorder:
             streams.insert(1, (self._channels[TOPIC_DRIVER], self._encoders[TOPIC_DRIVER].encode(driver)))
         if first:
             self._add(TOPIC_SCENE, int(ns[0]), vehicle_scene(self._header, body[0], wheels[0]).SerializeToString())
-        add = self._writer.add_message
-        seq = self._n_written
-        for i, log_time in enumerate(ns.tolist()):
-            for ch, msgs in streams:
-                add(ch, log_time, msgs[i], log_time, seq)
-            seq += 1
+        k = len(streams)
+        times = ns.tolist()
+        self._writer.add_messages([ch for ch, _ in streams] * n, [t for t in times for _ in range(k)],
+                                  [m for row in zip(*(msgs for _, msgs in streams)) for m in row],
+                                  [q for q in range(self._n_written, self._n_written + n) for _ in range(k)])
         self._n_written += n
         self._last_t = float(t[-1])
         self._last_ns = int(ns[-1])

@@ -112,12 +112,56 @@ def atomic_write_text(path: str | Path, text: str) -> None:
     atomic_write_bytes(path, text.encode())
 
 
-def write_json(path: str | Path, doc: dict) -> None:
+def write_json(path: str | Path, doc: dict, frozen: dict | None = None) -> None:
     """Write ``doc`` as JSON atomically (NaN and infinities are an error, not invalid JSON).
 
-    ``path``: the file to write; ``doc``: plain data (see :func:`pipeline.plain.jsonable`).
+    ``path``: the file to write; ``doc``: plain data (see :func:`pipeline.plain.jsonable`); ``frozen``: parts
+    of ``doc`` serialised before (:func:`dumps_json`), for a document that is rewritten often.
     """
-    atomic_write_text(path, json.dumps(doc, indent=2, allow_nan=False))
+    atomic_write_text(path, dumps_json(doc, frozen))
+
+
+def freeze_json(doc: dict, *keys: str) -> tuple[tuple[str, ...], tuple[object, str]]:
+    """An entry of :func:`dumps_json`'s ``frozen``: the value at ``doc[keys[0]][keys[1]]...`` with its JSON
+    text, serialised now. The value must not change afterwards (a different object at that place is
+    serialised anew).
+
+    ``doc``: the document; ``keys``: the path of keys to the part.
+    """
+    value = doc
+    for k in keys:
+        value = value[k]
+    return tuple(keys), (value, json.dumps(value, indent=2, allow_nan=False))
+
+
+def dumps_json(doc: dict, frozen: dict | None = None) -> str:
+    """``json.dumps(doc, indent=2, allow_nan=False)``, character for character, with the parts in ``frozen``
+    (key path -> (value, its JSON text), :func:`freeze_json`) taken from their text: a summary rewritten
+    after every step of a job serialises its large final parts (the cross-fidelity transfer functions,
+    about a million characters) once instead of at every step. A part is taken from its text only while
+    the same object is at its place.
+
+    ``doc``: plain data; ``frozen``: the parts serialised before (None: none).
+    """
+    marks = {}
+    for n, (keys, (value, text)) in enumerate((frozen or {}).items()):
+        parents = [doc]
+        for k in keys[:-1]:
+            parents.append(parents[-1].get(k) if isinstance(parents[-1], dict) else None)
+        if not isinstance(parents[-1], dict) or parents[-1].get(keys[-1]) is not value:
+            continue
+        mark = f"\x00frozen part {n} {id(value)}\x00"
+        # a shallow copy of the dicts along the path, the part replaced by a marker string
+        node = mark
+        for parent, k in zip(reversed(parents), reversed(keys)):
+            node = {**parent, k: node}
+        doc = node
+        # the part's own lines, indented to its depth as the encoder would
+        marks[json.dumps(mark)] = text.replace("\n", "\n" + "  " * len(keys))
+    out = json.dumps(doc, indent=2, allow_nan=False)
+    for mark, text in marks.items():
+        out = out.replace(mark, text, 1)
+    return out
 
 
 def write_set_and_result(out: Path, set_name: str, set_head: str, sset, schema: str, body: dict, figures,

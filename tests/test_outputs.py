@@ -286,3 +286,27 @@ def test_a_case_named_with_dots_and_slashes_writes_only_inside_its_folder(tmp_pa
     written = {p.relative_to(tmp_path) for p in tmp_path.rglob("*") if p.is_file()}
     assert all(str(p).startswith("a/b/") or p.name == "evil.toml" for p in written), written
     assert (out / "result.json").is_file() and any(p.name.startswith("______escaped_") for p in out.iterdir())
+
+
+def test_frozen_parts_of_a_summary_give_the_same_text():
+    """A summary rewritten after every step takes its final large parts from their text serialised once:
+    the file is json.dumps(doc, indent=2) character for character, at any depth, beside parts that keep
+    changing; a part replaced by another object is serialised anew; NaN is refused when a part freezes."""
+    from pipeline.outputs import dumps_json, freeze_json
+
+    doc = {"status": "running", "cross_fidelity": {"ride": {"frf": {"f": [0.1 * i for i in range(50)],
+                                                                    "name": "vorne \u00e4 \"x\"", "empty": {},
+                                                                    "none": [], "n": None, "ok": True}},
+                                                   "other": [1, 2.5e-300, -0.0]},
+           "files": {}, "deep": {"a": {"b": {"c": [{"x": 1e300}, [], [[]]]}}}}
+    frozen = dict([freeze_json(doc, "cross_fidelity", "ride"), freeze_json(doc, "deep", "a"),
+                   freeze_json(doc, "status")])
+    assert dumps_json(doc, frozen) == json.dumps(doc, indent=2)
+    doc["files"]["x.mcap"] = {"bytes": 3}
+    doc["status"] = "complete"  # another object at a frozen place: serialised anew
+    assert dumps_json(doc, frozen) == json.dumps(doc, indent=2)
+    assert '"status": "complete"' in dumps_json(doc, frozen)
+    doc["cross_fidelity"]["ride"] = {"replaced": 1}
+    assert dumps_json(doc, frozen) == json.dumps(doc, indent=2)
+    with pytest.raises(ValueError, match="not JSON compliant"):
+        freeze_json({"a": {"b": float("nan")}}, "a")

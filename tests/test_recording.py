@@ -514,3 +514,41 @@ def test_a_subset_of_signals_reads_only_what_it_needs(tmp_path):
     part, full = read_recording(cut, signals=("roll",)), read_recording(cut)
     assert part.summary["recovered"] and 0 < len(part.t) == len(full.t)
     assert np.array_equal(part["roll"], full["roll"]) and np.array_equal(part.body_pose, full.body_pose)
+
+
+@pytest.mark.parametrize("chunk_size", [256 * 1024, 3000, 1])
+def test_the_bulk_message_path_writes_the_bytes_add_message_writes(chunk_size):
+    """The recorder hands a block's messages to the writer at once (mcap's add_message costs about 10 us a
+    message); the file is the one add_message writes message by message, byte for byte: the same chunks
+    (split where add_message splits them), message indexes, statistics and summary."""
+    import io
+
+    rng = np.random.default_rng(5)
+    n = 400
+    channels = rng.integers(1, 4, size=n).tolist()
+    times = np.cumsum(rng.integers(0, 3_000_000, size=n)).tolist()
+    datas = [rng.bytes(int(k)) for k in rng.integers(0, 90, size=n)]
+    seqs = list(range(n))
+    files = []
+    for bulk in (False, True):
+        f = io.BytesIO()
+        w = mcap_io._Writer(f, chunk_size=chunk_size)
+        w.start(profile="", library="test")
+        sid = w.register_schema(name="x", encoding="protobuf", data=b"")
+        for c in (1, 2, 3):
+            assert w.register_channel(topic=f"/c{c}", message_encoding="protobuf", schema_id=sid) == c
+        for a, b in ((0, 5), (5, 6), (6, 250), (250, 250), (250, n)):  # blocks, an empty one among them
+            if bulk:
+                w.add_messages(channels[a:b], times[a:b], datas[a:b], seqs[a:b])
+            else:
+                for c, t, d, q in zip(channels[a:b], times[a:b], datas[a:b], seqs[a:b]):
+                    w.add_message(c, t, d, t, q)
+            w.flush()
+        w.finish()
+        files.append(f.getvalue())
+    assert files[0] == files[1]
+    reader = make_reader(io.BytesIO(files[1]))
+    summary = reader.get_summary()
+    assert (len(summary.chunk_indexes) > 100) == (chunk_size == 1) and summary.statistics.message_count == n
+    back = [(m.channel_id, m.log_time, m.data, m.sequence) for _s, _c, m in reader.iter_messages(log_time_order=False)]
+    assert back == list(zip(channels, times, datas, seqs))
