@@ -27,33 +27,37 @@ from pipeline.config import load_config
 from pipeline.job import run_pipeline
 
 
-def timed(config, out, early_start: bool = True) -> tuple[float, dict, float]:
-    """Wall time [s] of the job ``config`` written to ``out``, its phase times [s] and the CPU time [s] this
-    process and its finished children (the workers) used.
+def timed(config, out, early_start: bool = True) -> tuple[float, dict, float, float]:
+    """Wall time [s] of the job ``config`` written to ``out``, its phase times [s], the CPU time [s] this
+    process and its finished children (the workers) used, and this process's own share of it [s] (the main
+    process, whose chain is the job's critical path).
 
     ``config``: the run configuration; ``out``: the output folder; ``early_start``: run_pipeline's option.
     """
-    cpu0 = _cpu()
+    cpu0, own0 = _cpu(), _cpu(own=True)
     t0 = time.perf_counter()
     doc = run_pipeline(config, out, progress=False, early_start=early_start)
-    return time.perf_counter() - t0, doc["timings_s"], _cpu() - cpu0
+    return time.perf_counter() - t0, doc["timings_s"], _cpu() - cpu0, _cpu(own=True) - own0
 
 
-def _cpu() -> float:
-    own = resource.getrusage(resource.RUSAGE_SELF)
+def _cpu(own: bool = False) -> float:
+    """CPU time [s] of this process and its finished children (``own``: of this process alone)."""
+    me = resource.getrusage(resource.RUSAGE_SELF)
     kids = resource.getrusage(resource.RUSAGE_CHILDREN)
-    return own.ru_utime + own.ru_stime + kids.ru_utime + kids.ru_stime
+    return me.ru_utime + me.ru_stime + (0.0 if own else kids.ru_utime + kids.ru_stime)
 
 
-def report(label: str, wall: float, t: dict, cpu: float, workers: int) -> None:
+def report(label: str, wall: float, t: dict, cpu: float, workers: int, main_cpu: float | None = None) -> None:
     """Print one job's wall time, phases and CPU time.
 
     ``label``: what was run; ``wall``: its wall time [s]; ``t``: its timings_s [s]; ``cpu``: the CPU time
-    [s] of the job's processes; ``workers``: the verification workers.
+    [s] of the job's processes; ``workers``: the verification workers; ``main_cpu``: the main process's
+    own CPU time [s] (None: not measured).
     """
     load = os.getloadavg()
+    own = f" (main process {main_cpu:.1f} s)" if main_cpu is not None else ""
     print(f"{label}: {wall:.1f} s wall (targets: <= 120 s cold, <= 45 s warm), {workers} workers; "
-          f"CPU {cpu:.1f} s, floor on 2 cores {cpu / 2:.1f} s; load average {load[0]:.2f} {load[1]:.2f}")
+          f"CPU {cpu:.1f} s{own}, floor on 2 cores {cpu / 2:.1f} s; load average {load[0]:.2f} {load[1]:.2f}")
     print("  phases: " + ", ".join(f"{k} {v:.1f} s" for k, v in t.items() if k != "total"))
 
 
@@ -89,13 +93,15 @@ def main():
     config = load_config()
     with tempfile.TemporaryDirectory() as tmp:
         for k in range(args.repeat):
-            report("default job", *timed(config, f"{tmp}/default{k}"), config.workers)
+            wall, t, cpu, own = timed(config, f"{tmp}/default{k}")
+            report("default job", wall, t, cpu, config.workers, own)
             if args.sequential:
-                report("  the same, stages in sequence", *timed(config, f"{tmp}/seq{k}", early_start=False),
-                       config.workers)
+                wall, t, cpu, own = timed(config, f"{tmp}/seq{k}", early_start=False)
+                report("  the same, stages in sequence", wall, t, cpu, config.workers, own)
             if args.one_worker:
                 serial = dataclasses.replace(config, workers=1)
-                report("  the same, one verification worker", *timed(serial, f"{tmp}/serial{k}"), 1)
+                wall, t, cpu, own = timed(serial, f"{tmp}/serial{k}")
+                report("  the same, one verification worker", wall, t, cpu, 1, own)
 
 
 if __name__ == "__main__":
