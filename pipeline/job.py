@@ -43,6 +43,7 @@ from pipeline.outputs import (
     OutputLock,
     file_digest,
     file_stem,
+    freeze_json,
     prepare_out_dir,
     unique_stems,
     write_json,
@@ -92,6 +93,7 @@ class _State:
                     "missing": [], "reused": [], "failed_runs": [], "timings_s": {}, "error": None}
         self.expected: list[str] = []
         self.previous = previous or {}  # the summary of the earlier run in this folder (resume)
+        self.frozen: dict = {}  # final parts of the document, serialised once (pipeline.outputs.dumps_json)
 
     def expect(self, *paths: str):
         self.expected.extend(paths)
@@ -112,16 +114,22 @@ class _State:
         return bool(old and old.get("status") == "complete" and old.get("inputs") == inputs and path.is_file()
                     and path.stat().st_size == old.get("bytes") and file_digest(path) == old.get("sha256"))
 
-    def save(self):
+    def freeze(self, *keys: str) -> None:
+        """Serialise the part of the document at ``keys`` (e.g. "cross_fidelity", the ride) once: it is final,
+        and the later saves take its text (the final save serialises the whole document again)."""
+        path, entry = freeze_json(self.doc, *keys)
+        self.frozen[path] = entry
+
+    def save(self, final: bool = False):
         done = {r for r, f in self.doc["files"].items() if f["status"] == "complete"}
         self.doc["missing"] = [p for p in self.expected if p not in done or not (self.out / p).is_file()]
         self.doc["timings_s"]["total"] = time.perf_counter() - self.t0
-        write_json(self.out / "summary.json", self.doc)
+        write_json(self.out / "summary.json", self.doc, None if final else self.frozen)
 
     def finish(self, status: str, error: str | None = None):
         self.doc["status"] = status
         self.doc["error"] = error
-        self.save()
+        self.save(final=True)
 
 
 def _case_entry(result: CaseResult, doc: dict, out_rel: str) -> dict:
@@ -555,6 +563,9 @@ class _FullCarRuns:
         self.submitted: set[str] = set()
         self.batches: list[tuple[list[dict], object]] = []
         self.ride_files: dict[tuple[str, str, str], str] = {}
+        # (ride, set, load state) -> what the comparison reads of a ride run its worker made
+        # (pipeline.series.ride_essentials); a run reused from the earlier run in the folder is read back
+        self.ride_records: dict[tuple[str, str, str], object] = {}
         self.bar = None  # the progress row of the runs, while some are to gather
         self.gathered = 0
         self.waited = 0.0  # s, this process's time waiting for the runs
@@ -642,6 +653,8 @@ class _FullCarRuns:
                                    f"{res['summary'].get('error')}")
             state.add_file(rel, res["inputs"])
             state.save()
+            if res.get("ride") is not None:
+                self.ride_records[(task["manoeuvre"], res["set"], task["load_state"])] = res["ride"]
             bar.advance(1, f"{res['manoeuvre']}, {res['set']}, {task['load_state']}")
             return
         entry = dict(res["summary"])
@@ -669,17 +682,24 @@ class _FullCarRuns:
 def _cross_fidelity(config: RunConfig, out: Path, state: _State, display, sets, vehicle, runs: _FullCarRuns) -> None:
     """The cross-fidelity ride comparison (fullcar_bullet.ride_compare) of every set in every load state,
     from the full-car runs made on the engine (each recorded to
-    verification/<ride>__<set>__<load state>.mcap and read back here); the blocks go to summary.json's
-    ``cross_fidelity``, their figures beside the recordings."""
-    from fullcar_bullet.ride_compare import compare_ride
+    verification/<ride>__<set>__<load state>.mcap): what the comparison reads of each run comes from its
+    worker, or for a run reused from the earlier run in the folder from its recording (the same data bit
+    for bit: pipeline.series.ride_essentials); the blocks go to summary.json's ``cross_fidelity``, their
+    figures beside the recordings."""
+    from fullcar_bullet.ride_compare import RIDE_SIGNALS, compare_ride
     from pipeline.mcap_io import read_recording
+    from pipeline.series import ride_essentials
 
     t0 = time.perf_counter()
     doc = state.doc.setdefault("cross_fidelity", {})
     bar = display.bar("cross-fidelity ride", total=len(config.ride))
     for m in config.ride:
         rels = {(s.name, ls): runs.ride_files[(m, s.name, ls)] for ls in runs.load_states for s in sets}
-        records = {key: read_recording(out / rel) for key, rel in rels.items()}
+        records = {}
+        for key, rel in rels.items():
+            records[key] = runs.ride_records.pop((m, *key), None)
+            if records[key] is None:
+                records[key] = ride_essentials(read_recording(out / rel, signals=RIDE_SIGNALS))
         block = compare_ride(sets, vehicle, m, dt=config.dt, shorten=config.shorten if config.shorten < 1.0 else None,
                              records=records, load_states=runs.load_states)
         if config.figures:
@@ -691,6 +711,7 @@ def _cross_fidelity(config: RunConfig, out: Path, state: _State, display, sets, 
                 state.doc["outputs"]["figures"].append(rel)
                 state.add_file(rel, _digest(m, [state.doc["files"][r]["sha256"] for r in rels.values()], runs.code))
         doc[m] = block
+        state.freeze("cross_fidelity", m)
         bar.advance(1, m)
         state.save()
     bar.done(f"{len(config.ride)} ride comparison(s)")
