@@ -242,6 +242,97 @@ UNITS = {"body_acceleration": "m/s^2", "tyre_acceleration_deviation": "-", "tyre
 
 
 @dataclass(frozen=True)
+class MetricValues:
+    """The ride metrics an objective takes from :data:`RIDE_METRIC_TERMS`, and the terms of
+    :data:`_BATCHED_TERMS`, for one response (None: not computed; :func:`evaluate_term` then computes the term
+    itself). :func:`metric_values_batch` gives them for the responses of a batch."""
+
+    a_w: float | None = None  # m/s^2, body_acceleration
+    tyre_force_change: float | None = None  # N
+    roll_rms: float | None = None  # rad
+    tyre_acceleration_deviation: float | None = None  # -, against the context's reference response
+
+
+_METRICS_CHUNK = 8  # runs whose signals metric_values_batch stacks at a time
+# terms besides the ride metrics that a batch computes for all its runs at once (MetricValues' field of that name)
+_BATCHED_TERMS = {"tyre_acceleration_deviation"}
+
+
+def _needed_metrics(terms) -> set[str]:
+    """The terms of :data:`RIDE_METRIC_TERMS` and :data:`_BATCHED_TERMS` that ``terms`` evaluate, inside the
+    composed ones too."""
+    need = set()
+    for t in terms:
+        if t.name in RIDE_METRIC_TERMS or t.name in _BATCHED_TERMS:
+            need.add(t.name)
+        elif t.name == "comfort_loss":
+            need.add("body_acceleration")
+        elif t.name == "handling_loss":
+            need.add("tyre_force_change")
+        elif t.name == "score" and isinstance(t.options.get("metrics"), dict):
+            need.update(n for n in t.options["metrics"] if n in RIDE_METRIC_TERMS)
+    return need
+
+
+def metric_values_batch(responses: list[TimeResponse], ctx: ObjectiveContext, terms) -> list[MetricValues]:
+    """:class:`MetricValues` of each of ``responses`` (runs on one time grid, e.g. a landscape's batch) for the
+    basic terms that ``terms`` use, each the value the term's own function gives for that response, bit for
+    bit: the signals of all runs stacked in rows and reduced along them (numpy reduces each row as it does the
+    signal alone; the body accelerations are Wk-weighted side by side, :func:`iso2631.apply_weighting`), and
+    what is the same for every run (the cut, the reference response's part) taken once. A quantity that cannot
+    be computed for the whole batch (a non-finite signal, the roll of a quarter car) is None, so that each
+    response's own term computes it, or says what is wrong.
+
+    ``responses``: the simulated responses; ``ctx``: the objective's context (its transient cut [s] and
+    reference response); ``terms``: the objective's :class:`Term` s.
+    """
+    t_cut = ctx.t_cut
+    if not responses:
+        return []
+    r0 = responses[0]
+    need = _needed_metrics(terms)
+    if not need or any(r.t is not r0.t and not np.array_equal(r.t, r0.t) for r in responses[1:]):
+        return [MetricValues() for _ in responses]
+    try:
+        start = r0.t.size - r0.cut(t_cut).t.size  # TimeResponse.cut's first sample
+    except ValueError:  # each term says so itself
+        return [MetricValues() for _ in responses]
+    half = all(_is_half(r) for r in responses)
+    wheels = None if any(_is_half(r) for r in responses) and not half else \
+        ("F_tyre_L", "F_tyre_R") if half else ("F_tyre",)
+    ref = None  # the reference response's wheel acceleration after the cut and its mean square, once
+    if "tyre_acceleration_deviation" in need and ctx.reference is not None:
+        b = _wheel_acc(ctx.reference.cut(t_cut))
+        if r0.t.size - start == b.shape[0]:  # else each term says so
+            ref = (b, np.mean(b * b))
+    out: list[MetricValues] = []
+    # in chunks whose signals stay in the cache (32 runs of 40 s are 10 MB a signal)
+    for c0 in range(0, len(responses), _METRICS_CHUNK):
+        chunk = responses[c0:c0 + _METRICS_CHUNK]
+
+        def rows(name, first=0, chunk=chunk):
+            return np.stack([r[name][first:] for r in chunk])
+
+        values: dict[str, list] = {}
+        if "body_acceleration" in need:
+            try:
+                values["a_w"] = iso2631.weighted_rms(rows("a_s"), r0.fs, "Wk", t_cut=t_cut).tolist()
+            except ValueError:  # a non-finite signal: each response's own term names it
+                pass
+        if "tyre_force_change" in need and wheels is not None:
+            ptp = [np.ptp(rows(name, start), axis=-1).tolist() for name in wheels]
+            values["tyre_force_change"] = [max(v) for v in zip(*ptp)]  # Python's max, as the term takes it
+        if "roll" in need and half:
+            phi = rows("phi_s", start)
+            values["roll_rms"] = np.sqrt(np.mean(phi * phi, axis=-1)).tolist()
+        if ref is not None:
+            d = rows("a_u", start) - ref[0]
+            values["tyre_acceleration_deviation"] = (np.mean(d * d, axis=-1) / ref[1]).tolist()
+        out.extend(MetricValues(**{k: v[i] for k, v in values.items()}) for i in range(len(chunk)))
+    return out
+
+
+@dataclass(frozen=True)
 class Term:
     """One weighted term of an objective. ``options`` carries term-specific settings:
     comfort/handling loss: ``allowance`` (default 0.1) and ``formulation`` ("hinge" | "literal");
@@ -271,17 +362,22 @@ class ObjectiveContext:
     travel_limits: tuple[float, float] = (math.inf, math.inf)
 
 
-def evaluate_term(term: Term, r: TimeResponse, ctx: ObjectiveContext, metrics: RideMetrics | None = None) -> float:
+def evaluate_term(term: Term, r: TimeResponse, ctx: ObjectiveContext,
+                  metrics: RideMetrics | MetricValues | None = None) -> float:
     """Raw value of one term (before weighting and start-point normalisation).
 
     ``term``: the term (name and options); ``r``: the response; ``ctx``: what the term may need besides the
     response (transient cut, reference); ``metrics``: the ride metrics of ``r`` after ``ctx.t_cut``, if the
-    caller has them: the terms of :data:`RIDE_METRIC_TERMS` (also inside the comfort/handling loss and the
-    score) take their values from there instead of computing them again.
+    caller has them (a :class:`RideMetrics`, or the :class:`MetricValues` of :func:`metric_values_batch`): the
+    terms of :data:`RIDE_METRIC_TERMS` (also inside the comfort/handling loss and the score) take their values
+    from there instead of computing them again.
     """
     n, o, tc = term.name, term.options, ctx.t_cut
-    if metrics is not None and n in RIDE_METRIC_TERMS and getattr(metrics, RIDE_METRIC_TERMS[n]) is not None:
-        return float(getattr(metrics, RIDE_METRIC_TERMS[n]))
+    if metrics is not None:
+        known = getattr(metrics, RIDE_METRIC_TERMS.get(n, n), None) if n in RIDE_METRIC_TERMS or n in _BATCHED_TERMS \
+            else None
+        if known is not None:
+            return float(known)
     if n in _NEEDS_REFERENCE_RESPONSE and ctx.reference is None:
         raise ValueError(f"objective term {n} needs a reference suspension (the case's [reference] table)")
     if n == "body_acceleration":
@@ -350,7 +446,8 @@ class Objective:
         if len(set(names)) != len(names):
             raise ValueError(f"objective terms repeat: {names}")
 
-    def raw(self, r: TimeResponse, ctx: ObjectiveContext, metrics: RideMetrics | None = None) -> dict[str, float]:
+    def raw(self, r: TimeResponse, ctx: ObjectiveContext,
+            metrics: RideMetrics | MetricValues | None = None) -> dict[str, float]:
         """Raw value of every term of the objective on response ``r`` (ValueError naming a term that is not
         finite).
 
@@ -393,3 +490,20 @@ class Objective:
     def __call__(self, r: TimeResponse, ctx: ObjectiveContext) -> tuple[float, dict[str, float]]:
         raw = self.raw(r, ctx)
         return self.combine(raw), raw
+
+    def evaluate_batch(self, responses: list[TimeResponse], ctx: ObjectiveContext) -> list:
+        """(I, {term: raw value}) of each of ``responses`` (runs on one time grid), or the ValueError that
+        :meth:`__call__` raises for it: the same values to the bit, the basic ride terms of all runs computed
+        together (:func:`metric_values_batch`).
+
+        ``responses``: the simulated responses; ``ctx``: what the terms may need besides the response.
+        """
+        out: list = []
+        for r, m in zip(responses, metric_values_batch(responses, ctx, self.terms)):
+            try:
+                raw = self.raw(r, ctx, m)
+            except ValueError as e:
+                out.append(e)
+                continue
+            out.append((self.combine(raw), raw))
+        return out
