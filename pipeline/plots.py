@@ -24,10 +24,16 @@ import math
 import textwrap
 from pathlib import Path
 
+import matplotlib
 import numpy as np
-from matplotlib.colors import BoundaryNorm
+from matplotlib.backends.backend_agg import FigureCanvasAgg
+from matplotlib.collections import LineCollection
+from matplotlib.colors import BoundaryNorm, to_rgba
 from matplotlib.figure import Figure
-from matplotlib.ticker import FixedLocator, FuncFormatter, MaxNLocator, NullFormatter
+from matplotlib.lines import Line2D
+from matplotlib.ticker import FixedLocator, FuncFormatter, MaxNLocator, NullFormatter, NullLocator
+from PIL import Image
+from PIL.PngImagePlugin import PngInfo
 
 from lumped.study import inspection
 from pipeline.numbers import fmt
@@ -73,6 +79,13 @@ def _grid(ax):
     ax.set_axisbelow(True)
 
 
+def _wrap(text: str, width: float, fontsize: float) -> str:
+    """``text`` broken into lines no wider than ``width`` [in] at ``fontsize`` [pt] (about 0.56 em a
+    character of DejaVu Sans): the figures are written at their own size, so a title wider than its
+    column would be cut off at the canvas edge."""
+    return textwrap.fill(text, max(20, int(width * 72.0 / (0.56 * fontsize))))
+
+
 def _scale_text(pair) -> str:
     c, e = pair
     return f"{c:.3f}" if c == e else f"{c:.3f} / {e:.3f} (compr. / ext.)"
@@ -91,6 +104,7 @@ def convergence_figure(result, data: dict | None = None) -> Figure:
     terms = d["terms"]
     fig = Figure(figsize=(15.0, 5.2), layout="constrained")
     gs = fig.add_gridspec(1, 3)
+    column = 15.0 / 3 - 0.2  # a column's width [in], over which its titles may run
     k = d["k"]
     n_it = len(k) - 1
 
@@ -106,9 +120,9 @@ def convergence_figure(result, data: dict | None = None) -> Figure:
     ax.set_ylabel(f"objective I [-]  ({norm})")
     status = "converged" if d["success"] else "NOT converged"
     runs = len(result.optimisation.runs)
-    ax.set_title(f"(a) objective: {d['method']} from the {origin} point (best of {runs} local run"
-                 f"{'s' if runs != 1 else ''}), {n_it} iterations, {d['n_evaluations'][-1]} runs, {status}",
-                 fontsize=9)
+    ax.set_title(_wrap(f"(a) objective: {d['method']} from the {origin} point (best of {runs} local run"
+                       f"{'s' if runs != 1 else ''}), {n_it} iterations, {d['n_evaluations'][-1]} runs, {status}",
+                       column, 9), fontsize=9)
     ax.legend(fontsize=8)
     _grid(ax)
 
@@ -131,7 +145,7 @@ def convergence_figure(result, data: dict | None = None) -> Figure:
     ax.set_xlabel("iteration [-]")
     ax.set_ylabel("scale factor C (eq. 25) [-]")
     bounds = ", ".join(f"[{lo:g}, {hi:g}]" for lo, hi in zip(d["lower"], d["upper"]))
-    ax.set_title(f"(b) design variables (bounds {bounds})", fontsize=9)
+    ax.set_title(_wrap(f"(b) design variables (bounds {bounds})", column, 9), fontsize=9)
     ax.legend(fontsize=8)
     _grid(ax)
 
@@ -157,7 +171,7 @@ def convergence_figure(result, data: dict | None = None) -> Figure:
             change = t["values"][-1] / t["values"][0] - 1.0 if t["values"][0] != 0 else math.nan
             label = (f"{t['label']} (w = {t['weight']:g}): {v[0]:.4g} → {v[-1]:.4g} {unit} "
                      f"({100 * change:+.1f} %)")
-        ax.set_title(("(c) objective terms\n" if i == 0 else "") + label, fontsize=8)
+        ax.set_title(("(c) objective terms\n" if i == 0 else "") + _wrap(label, column - 1.2, 8), fontsize=8)
         ax.tick_params(labelsize=8)
         if i < len(terms) - 1:
             ax.tick_params(labelbottom=False)
@@ -454,7 +468,8 @@ def bode_figure(result, data: dict | None = None) -> Figure:
     for key, events in d["regime_events"].items():
         if events:
             notes.append(f"{NAMES[key]}: {', '.join(events)}")
-    fig.text(0.5, -0.01, "; ".join(notes), ha="center", va="top", fontsize=8, color="0.25", wrap=True)
+    # inside the canvas, where the constrained layout makes room for it
+    fig.supxlabel(_wrap("; ".join(notes), fig.get_figwidth() - 0.4, 8), fontsize=8, color="0.25")
     fig.suptitle(_title(result, "bode", "Bode diagrams, initial vs optimised"), fontsize=11)
     return fig
 
@@ -463,13 +478,120 @@ def bode_figure(result, data: dict | None = None) -> Figure:
 # All figures of a case
 
 def _save(fig: Figure, stem: Path, formats) -> list[Path]:
+    """Write ``fig`` as ``stem.<format>`` for each of ``formats``; returns the paths.
+
+    The layout engine (constrained layout) runs once and is then switched off, and each format is drawn
+    once: ``savefig``'s own path would lay the figure out and draw it up to three times (a layout pass, a
+    tight bounding box, the drawing). The figures keep everything inside their canvas (the Bode note is a
+    ``supxlabel``), so no tight box is needed; ``tests/test_inspection.py`` checks that no text is clipped.
+    The log axes' minor ticks become two artists each (:func:`_light_minor_ticks`), and the PNG is written
+    by Pillow as RGB at zlib level 3: faster than matplotlib's RGBA at level 6, and a few per cent smaller.
+
+    ``fig``: the figure (laid out and modified in place); ``stem``: the path without suffix; ``formats``:
+    file formats ("png", "svg", or any other that matplotlib writes).
+    """
+    fig.set_dpi(DPI)
+    canvas = FigureCanvasAgg(fig)
+    minor_ticks = _light_minor_ticks(fig)
+    engine = fig.get_layout_engine()
+    if engine is not None:
+        engine.execute(fig)
+        fig.set_layout_engine("none")
+    minor_ticks()
     paths = []
     for kind in formats:
         path = stem.with_suffix(f".{kind}")
         with atomic_path(path) as tmp:
-            fig.savefig(tmp, format=kind, dpi=DPI, bbox_inches="tight")
+            if kind == "png":
+                _write_png(fig, canvas, tmp)
+            else:
+                fig.savefig(tmp, format=kind, dpi=DPI)
         paths.append(path)
     return paths
+
+
+_PNG_LEVEL = 3  # zlib level: 0.5-0.6x the encoding time of level 6 at about the same size in RGB
+
+
+def _write_png(fig: Figure, canvas: FigureCanvasAgg, path) -> None:
+    """Draw ``fig`` on its Agg ``canvas`` and write it to ``path`` as PNG (RGB when the figure is opaque)."""
+    canvas.draw()
+    w, h = canvas.get_width_height(physical=True)
+    img = Image.frombuffer("RGBA", (w, h), canvas.buffer_rgba(), "raw", "RGBA", 0, 1)
+    if to_rgba(fig.get_facecolor())[3] == 1.0:
+        img = img.convert("RGB")
+    info = PngInfo()
+    info.add_text("Software", f"Matplotlib version{matplotlib.__version__}, https://matplotlib.org/")
+    img.save(path, format="png", compress_level=_PNG_LEVEL, dpi=(fig.dpi, fig.dpi), pnginfo=info)
+
+
+def _light_minor_ticks(fig: Figure):
+    """Take the unlabelled minor ticks off every log axis of ``fig``; returns a function that, called after
+    the layout, draws them as one collection of grid lines and one line of tick marks per axis, where and as
+    matplotlib would have drawn them.
+
+    matplotlib makes each tick five artists (two marks, a grid line, two labels) and updates them in every
+    layout and drawing pass; the minor ticks of a log axis (six to eight a decade) were half the cost of the
+    Bode and cross-fidelity figures. Their positions are taken after the layout, as a log locator's ticks
+    depend on the axis length; they never change the layout (no labels; marks shorter than the major
+    ones). Axes with labelled minor ticks (an axis spanning less than about a decade) keep them.
+
+    ``fig``: the figure, modified in place.
+    """
+    found = []
+    for ax in fig.axes:
+        for axis, name in ((ax.xaxis, "x"), (ax.yaxis, "y")):
+            if axis.get_scale() != "log" or not axis.get_visible():
+                continue
+            locator = axis.get_minor_locator()
+            locs = _minor_locs(axis, locator)
+            if locs.size == 0 or any(axis.get_minor_formatter().format_ticks(locs)):
+                continue
+            found.append((ax, axis, name, locator, axis.get_minor_ticks(1)[0]))
+    for _, axis, _, _, _ in found:  # after the loop: shared axes share their locators
+        axis.set_minor_locator(NullLocator())
+
+    def draw_later():
+        for ax, axis, name, locator, tick in found:
+            locs = _minor_locs(axis, locator)
+            zorder = axis.get_zorder()
+            grid = tick.gridline
+            if grid.get_visible():
+                ends = np.array([0.0, 1.0])
+                segs = [np.column_stack([np.full(2, v), ends] if name == "x" else [ends, np.full(2, v)]) for v in locs]
+                lines = LineCollection(segs, colors=[grid.get_color()], linewidths=grid.get_linewidth(),
+                                       linestyles=grid.get_linestyle(), alpha=grid.get_alpha(), zorder=zorder,
+                                       transform=ax.get_xaxis_transform() if name == "x" else ax.get_yaxis_transform())
+                lines.set_in_layout(False)
+                ax.add_collection(lines, autolim=False)
+            for mark, where in ((tick.tick1line, "tick1"), (tick.tick2line, "tick2")):
+                if not mark.get_visible():
+                    continue
+                at = np.full(locs.size, 0.0 if where == "tick1" else 1.0)
+                transform = ax.get_xaxis_transform(where) if name == "x" else ax.get_yaxis_transform(where)
+                marks = Line2D(*((locs, at) if name == "x" else (at, locs)), linestyle="none",
+                               marker=mark.get_marker(), markersize=mark.get_markersize(),
+                               markeredgewidth=mark.get_markeredgewidth(), markeredgecolor=mark.get_markeredgecolor(),
+                               color=mark.get_color(), zorder=zorder, clip_on=False, transform=transform)
+                marks.set_in_layout(False)
+                ax.add_line(marks)
+
+    return draw_later
+
+
+def _minor_locs(axis, locator) -> np.ndarray:
+    """The minor tick positions that matplotlib draws on ``axis`` with the minor ``locator``: inside the view
+    interval, without those on a major tick (``Axis.get_minorticklocs``' tolerance)."""
+    lo, hi = sorted(axis.get_view_interval())
+    locs = np.asarray(locator.tick_values(lo, hi), dtype=float)
+    tr = axis.get_transform()
+    t_lo, t_hi = sorted(tr.transform([lo, hi]))
+    tol = (t_hi - t_lo) * 1e-5
+    t = tr.transform(locs)
+    major = tr.transform(np.asarray(axis.get_majorticklocs(), dtype=float))
+    on_major = np.isclose(t[:, None], major[None, :], atol=tol, rtol=0.0).any(axis=1) if major.size else False
+    inside = (t >= t_lo - tol) & (t <= t_hi + tol)
+    return locs[inside & ~on_major]
 
 
 def case_figures(result, out_dir, landscape=None, formats=("png", "svg"), progress=None) -> list[Path]:

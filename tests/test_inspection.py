@@ -279,3 +279,63 @@ def test_only_the_plotting_module_imports_matplotlib():
     code = ("import sys, lumped.study.inspection, lumped.study.cases; "
             "assert 'matplotlib' not in sys.modules; import pipeline.plots; assert 'matplotlib' in sys.modules")
     subprocess.run([sys.executable, "-c", code], check=True, cwd=Path(__file__).resolve().parents[1])
+
+
+@pytest.mark.parametrize("which", ["qc_linear", "hc_roll"])
+def test_no_figure_text_falls_outside_the_written_canvas(which, request, tmp_path):
+    # the figures are written with their layout computed once and no tight bounding box (which used to grow
+    # the canvas round anything sticking out): whatever a figure draws must lie inside its canvas
+    from pipeline import plots
+
+    res = request.getfixturevalue(which)
+    builders = {"convergence": lambda: plots.convergence_figure(res),
+                "landscape": lambda: plots.landscape_figure(res, cases.landscape(res, n=6)),
+                "characteristics": lambda: plots.characteristics_figure(res),
+                "time_histories": lambda: plots.time_histories_figure(res),
+                "bode": lambda: plots.bode_figure(res)}
+    for kind, build in builders.items():
+        fig = build()
+        (path,) = plots._save(fig, tmp_path / kind, ("png",))
+        box = fig.get_tightbbox(fig.canvas.get_renderer())  # inches, everything drawn
+        w, h = fig.get_size_inches()
+        tol = 1.0 / fig.dpi
+        assert box.x0 >= -tol and box.y0 >= -tol and box.x1 <= w + tol and box.y1 <= h + tol, (kind, box, (w, h))
+        from PIL import Image
+
+        assert Image.open(path).size == fig.canvas.get_width_height(physical=True)  # the figure's own size
+
+
+def test_minor_ticks_of_log_axes_are_drawn_where_and_as_matplotlib_draws_them(tmp_path):
+    # the minor ticks of a log axis are replaced by two artists before the drawing (half the cost of the Bode
+    # figure): the pixels must be those of matplotlib's own ticks, and axes with labelled minor ticks keep them
+    from matplotlib.figure import Figure
+    from PIL import Image
+
+    from pipeline import plots
+
+    def figure():
+        fig = Figure(figsize=(6.0, 4.0), layout="constrained")
+        a, b, c = fig.subplots(1, 3)
+        f = np.logspace(-1.3, 1.4, 200)
+        a.loglog(f, 1.0 / (1.0 + f ** 2))
+        a.grid(True, which="both", color="0.8", linewidth=0.5)
+        b.semilogx(f, np.sin(f))
+        b.grid(True, which="minor", color="0.9")
+        c.semilogy(f, 2.0 + np.sin(f))  # less than a decade: labelled minor ticks, left alone
+        return fig
+
+    light = figure()
+    (path,) = plots._save(light, tmp_path / "light", ("png",))
+    assert [len(ax.xaxis.get_minorticklocs()) for ax in light.axes[:2]] == [0, 0]
+    assert len(light.axes[2].yaxis.get_minorticklocs()) > 0
+    real = figure()
+    real.set_dpi(plots.DPI)
+    plots.FigureCanvasAgg(real)
+    real.canvas.draw()
+    ours = np.asarray(Image.open(path).convert("RGB"), dtype=int)
+    theirs = np.asarray(real.canvas.buffer_rgba())[..., :3].astype(int)
+    assert ours.shape == theirs.shape
+    differ = np.abs(ours - theirs).max(axis=2)
+    # a grid line or tick mark out of place would differ by tens of levels along its length; the drawing
+    # order moves a few anti-aliased pixels where the lines cross by a few levels
+    assert differ.max() <= 8 and (differ > 0).mean() < 2e-4, ((differ > 0).sum(), differ.max())
