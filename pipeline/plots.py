@@ -83,7 +83,8 @@ def _wrap(text: str, width: float, fontsize: float) -> str:
     """``text`` broken into lines no wider than ``width`` [in] at ``fontsize`` [pt] (about 0.56 em a
     character of DejaVu Sans): the figures are written at their own size, so a title wider than its
     column would be cut off at the canvas edge."""
-    return textwrap.fill(text, max(20, int(width * 72.0 / (0.56 * fontsize))))
+    n = max(20, int(width * 72.0 / (0.56 * fontsize)))
+    return "\n".join(textwrap.fill(line, n) for line in text.split("\n"))
 
 
 def _scale_text(pair) -> str:
@@ -948,7 +949,7 @@ def sweep_tradeoff_figure(table: dict, labels: list[str], title: str) -> Figure:
     ax.set_ylabel("Wk-weighted r.m.s. body acceleration [m/s²]")
     ax.legend(fontsize=8)
     _grid(ax)
-    ax.set_title(title, fontsize=10)
+    ax.set_title(_wrap(title, 6.4 - 1.0, 10), fontsize=10)
     return fig
 
 
@@ -1122,9 +1123,9 @@ def shape_figure(result) -> Figure:
     axo.legend(fontsize=7.5, loc="lower right", framealpha=0.85)
     holds = "every constraint holds" if result.constraints["all_hold"] else "A CONSTRAINT IS VIOLATED"
     from lumped.study.shape import scaled_constraints_text
-    fig.suptitle(f"{case.name}: damper shape under manufacturing constraints (the paper's outlook; no figure "
-                 f"in the paper)\n{result.axle} axle; optimum: {holds}\nthe best scaled curve "
-                 f"{scaled_constraints_text(result.scaled_constraints)}", fontsize=10)
+    fig.suptitle(_wrap(f"{case.name}: damper shape under manufacturing constraints (the paper's outlook; no "
+                       f"figure in the paper)\n{result.axle} axle; optimum: {holds}\nthe best scaled curve "
+                       f"{scaled_constraints_text(result.scaled_constraints)}", 16.0 - 0.4, 10), fontsize=10)
     return fig
 
 
