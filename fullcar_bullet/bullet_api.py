@@ -35,7 +35,7 @@ from numba import njit, types
 from numba.extending import intrinsic
 
 from fullcar_bullet._bullet import pb
-from fullcar_bullet.kernels import OUT_SIZE, W_AERO_F, W_OUT, _wheel_pose, carrier_states, van_step_base
+from fullcar_bullet.kernels import OUT_SIZE, W_AERO_F, W_OUT, four_wheel_poses, van_step_base
 
 # pybullet's status codes (examples/SharedMemory/SharedMemoryPublic.h, EnumSharedMemoryServerStatus); the
 # first is checked against the running build by direct_client
@@ -331,11 +331,9 @@ def read_state(fn, sm, body, index, kin, ptrs, buf):
         buf[S_Q + k] = _load(qa, qi[k])
         buf[S_U + k] = _load(ua, ui[k])
     q = buf[S_Q:S_Q + 11]
-    zero = (0.0, 0.0, 0.0)
-    wheels = carrier_states(kin, (buf[0], buf[1], buf[2]), (buf[3], buf[4], buf[5], buf[6]), zero, zero, q[0], 0.0,
-                            q[1], 0.0, q[2], 0.0, q[3], 0.0, q[8], 0.0, q[9], 0.0, q[10], 0.0)
+    poses = four_wheel_poses(kin, (buf[0], buf[1], buf[2]), (buf[3], buf[4], buf[5], buf[6]), q[0], q[1], q[2], q[3],
+                             q[4], q[5], q[6], q[7], q[8], q[9], q[10])
     for i in range(4):
-        pose = _wheel_pose(wheels[i], q[4 + i])
         for m in range(7):
-            buf[S_WHEELS + 7 * i + m] = pose[m]
+            buf[S_WHEELS + 7 * i + m] = poses[i][m]
     return OK

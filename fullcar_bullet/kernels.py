@@ -838,11 +838,16 @@ def _wheel_pose(wheel, spin):
 
 
 @njit(cache=True, inline="always")
-def _wheel_frame(out, k, i, wheel, spin):
-    """out[k, i] = wheel ``i``'s centre [m] and orientation (its carrier's turned by ``spin`` [rad] about y)."""
-    p = _wheel_pose(wheel, spin)
-    for m in range(7):
-        out[k, i, m] = p[m]
+def four_wheel_poses(kin, pos, orn, q_fl, q_fr, q_h, psi, a_fl, a_fr, a_rl, a_rr, d_fl, d_fr, d_r):
+    """The four wheels' poses FL, FR, RL, RR, each (x, y, z [m], qx, qy, qz, qw), by :func:`carrier_states` from
+    the base's position ``pos`` [m] and quaternion ``orn`` and the joint positions: struts ``q_fl``, ``q_fr``
+    and rear heave ``q_h`` [m], the rear axle's roll ``psi`` [rad], the spins ``a_fl`` .. ``a_rr`` [rad] and
+    the steering ``d_fl``, ``d_fr``, ``d_r`` [rad]. ``kin``: :func:`pack_kinematics`. The one form of this
+    that :func:`wheel_frames`, :func:`wheel_poses` and ``bullet_api.read_state`` share."""
+    zero = (0.0, 0.0, 0.0)
+    fl, fr, rl, rr = carrier_states(kin, pos, orn, zero, zero, q_fl, 0.0, q_fr, 0.0, q_h, 0.0, psi, 0.0, d_fl, 0.0,
+                                    d_fr, 0.0, d_r, 0.0)
+    return _wheel_pose(fl, a_fl), _wheel_pose(fr, a_fr), _wheel_pose(rl, a_rl), _wheel_pose(rr, a_rr)
 
 
 @njit(cache=True)
@@ -853,15 +858,13 @@ def wheel_frames(kin, base, joints, out):
     and rear heave [m], the rear axle's roll, the four spins, the steering FL, FR and the rear axle's [rad]:
     the order of VanSim's ``state_j``), by :func:`carrier_states`. ``kin``: :func:`pack_kinematics`; ``out``:
     (n, 4, 7)."""
-    zero = (0.0, 0.0, 0.0)
     for k in range(base.shape[0]):
         b, q = base[k], joints[k]
-        fl, fr, rl, rr = carrier_states(kin, (b[0], b[1], b[2]), (b[3], b[4], b[5], b[6]), zero, zero, q[0], 0.0,
-                                        q[1], 0.0, q[2], 0.0, q[3], 0.0, q[8], 0.0, q[9], 0.0, q[10], 0.0)
-        _wheel_frame(out, k, 0, fl, q[4])
-        _wheel_frame(out, k, 1, fr, q[5])
-        _wheel_frame(out, k, 2, rl, q[6])
-        _wheel_frame(out, k, 3, rr, q[7])
+        poses = four_wheel_poses(kin, (b[0], b[1], b[2]), (b[3], b[4], b[5], b[6]), q[0], q[1], q[2], q[3], q[4],
+                                 q[5], q[6], q[7], q[8], q[9], q[10])
+        for i in range(4):
+            for m in range(7):
+                out[k, i, m] = poses[i][m]
 
 
 @njit(cache=True)
@@ -871,11 +874,8 @@ def wheel_poses(kin, pos, orn, joints):
     joint positions ``joints`` (``getJointStates`` of VanSim's ``state_j``, as pybullet returns them: the
     struts and rear heave [m], the rear axle's roll, the spins, the steering [rad] first in each entry).
     ``kin``: :func:`pack_kinematics`."""
-    zero = (0.0, 0.0, 0.0)
-    fl, fr, rl, rr = carrier_states(kin, pos, orn, zero, zero, joints[0][0], 0.0, joints[1][0], 0.0, joints[2][0], 0.0,
-                                    joints[3][0], 0.0, joints[8][0], 0.0, joints[9][0], 0.0, joints[10][0], 0.0)
-    return (_wheel_pose(fl, joints[4][0]), _wheel_pose(fr, joints[5][0]), _wheel_pose(rl, joints[6][0]),
-            _wheel_pose(rr, joints[7][0]))
+    return four_wheel_poses(kin, pos, orn, joints[0][0], joints[1][0], joints[2][0], joints[3][0], joints[4][0],
+                            joints[5][0], joints[6][0], joints[7][0], joints[8][0], joints[9][0], joints[10][0])
 
 
 # The fast step's constants in one array (pack_step: a header of the parts' start indices, then the tyre,
