@@ -841,9 +841,9 @@ def _wheel_pose(wheel, spin):
 def four_wheel_poses(kin, pos, orn, q_fl, q_fr, q_h, psi, a_fl, a_fr, a_rl, a_rr, d_fl, d_fr, d_r):
     """The four wheels' poses FL, FR, RL, RR, each (x, y, z [m], qx, qy, qz, qw), by :func:`carrier_states` from
     the base's position ``pos`` [m] and quaternion ``orn`` and the joint positions: struts ``q_fl``, ``q_fr``
-    and rear heave ``q_h`` [m], the rear axle's roll ``psi`` [rad], the spins ``a_fl`` .. ``a_rr`` [rad] and
-    the steering ``d_fl``, ``d_fr``, ``d_r`` [rad]. ``kin``: :func:`pack_kinematics`. The one form of this
-    that :func:`wheel_frames`, :func:`wheel_poses` and ``bullet_api.read_state`` share."""
+    and rear heave ``q_h`` [m], the rear axle's roll ``psi`` [rad], the spins ``a_fl``, ``a_fr``, ``a_rl``,
+    ``a_rr`` [rad] and the steering ``d_fl``, ``d_fr``, ``d_r`` [rad]. ``kin``: :func:`pack_kinematics`. The
+    one form of this that :func:`wheel_frames`, :func:`wheel_poses` and ``bullet_api.read_state`` share."""
     zero = (0.0, 0.0, 0.0)
     fl, fr, rl, rr = carrier_states(kin, pos, orn, zero, zero, q_fl, 0.0, q_fr, 0.0, q_h, 0.0, psi, 0.0, d_fl, 0.0,
                                     d_fr, 0.0, d_r, 0.0)

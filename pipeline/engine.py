@@ -468,11 +468,10 @@ class Engine:
             gaps += [max(0.0, b.start - a.end) for a, b in zip(ts, ts[1:])]
         mean_task = sum(durations) / len(durations) if durations else 0.0
         mean_gap = sum(gaps) / len(gaps) if gaps else 0.0
-        busy = sum(durations)
+        busy, cpu = sum(durations), sum(t.cpu for t in self.timings)
         return {"tasks": len(durations), "workers_used": len(by_worker), "mean_task_s": mean_task,
                 "mean_gap_s": mean_gap, "gap_fraction": mean_gap / mean_task if mean_task > 0 else 0.0,
-                "cpu_s": sum(t.cpu for t in self.timings),
-                "cpu_fraction": sum(t.cpu for t in self.timings) / busy if busy > 0 else 0.0}
+                "cpu_s": cpu, "cpu_fraction": cpu / busy if busy > 0 else 0.0}
 
 
 class Batch:

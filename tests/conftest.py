@@ -79,8 +79,9 @@ def compiled_kernels(request, tmp_path_factory):
     """With xdist workers, compile the numba kernels at the start in two parts, each worker its own part
     first: in a fresh checkout both workers otherwise compile the same kernels at the same moment. Each part
     is compiled under a lock shared by the session's workers, so a worker that reaches the other's part
-    waits for it and then loads it from the checkout's cache instead of compiling it again. Without xdist
-    (or with the kernels cached) it only loads them.
+    waits for it and then loads it from the checkout's cache instead of compiling it again (with the kernels
+    cached it only loads them). Without xdist it does nothing: the tests compile or load the kernels as they
+    need them.
 
     ``request``: the session's request (tells the xdist worker); ``tmp_path_factory``: gives the session's
     shared temporary folder, where the locks are.
