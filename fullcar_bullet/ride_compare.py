@@ -211,11 +211,11 @@ def compare_ride(sets, vehicle: Vehicle | None = None, manoeuvre="ride_iso8608",
             mr = rec.header.metadata["manoeuvre"]
             r = mr["ride"]
             speed = mr["speed"]["entry_kmh"] / 3.6
-            key = (speed, r["duration_s"])
-            if key not in road_inputs:
-                road_inputs[key] = lumped_inputs(v, road, speed, r["duration_s"])
+            inputs_key = (speed, r["duration_s"])
+            if inputs_key not in road_inputs:
+                road_inputs[inputs_key] = lumped_inputs(v, road, speed, r["duration_s"])
             q, h, (mq, mh) = lumped_ride(v, s, road, speed, r["duration_s"], r["transient_cut_s"],
-                                         road_inputs=road_inputs[key])
+                                         road_inputs=road_inputs[inputs_key])
             entry = {"lumped": {}, "full_car": {}, "seat": {k: rec.summary[k] for k in SEAT_KEYS},
                      "pitch_rms": rec.summary["pitch_rms"], "roll_rms": rec.summary["roll_rms"],
                      "roll_rms_half_car": mh.roll_rms}

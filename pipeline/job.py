@@ -304,8 +304,9 @@ def _run(config: RunConfig, out: Path, state: _State, display, early_start: bool
     code = source_digest()
     vehicle_digest = _vehicle_digest(vehicle)
     full_car = _FullCarRuns(config, out, state, vehicle, vehicle_digest, code)
-    kernels = _KernelWarmup([load_case(n).model for n in config.cases] if early_start else [])
-    try:
+    kernels = None
+    try:  # the engine's workers and the warm-up process are closed whatever fails from here on
+        kernels = _KernelWarmup([load_case(n).model for n in config.cases] if early_start else [])
         if early_start:
             # the workers' warm-up (the full car's kernels) and the full-car runs of the sets that take no
             # case optimum go to the engine now and run beside the cases (on a resume, only if some run
@@ -313,7 +314,8 @@ def _run(config: RunConfig, out: Path, state: _State, display, early_start: bool
             full_car.submit(build_sets(config, {}, fixed_only=True), start=not state.previous)
         _run_stages(config, out, state, display, early_start, vehicle, code, vehicle_digest, full_car, kernels)
     finally:
-        kernels.close()
+        if kernels is not None:
+            kernels.close()
         full_car.close()
 
 

@@ -537,6 +537,8 @@ def test_the_bulk_message_path_writes_the_bytes_add_message_writes(chunk_size):
         sid = w.register_schema(name="x", encoding="protobuf", data=b"")
         for c in (1, 2, 3):
             assert w.register_channel(topic=f"/c{c}", message_encoding="protobuf", schema_id=sid) == c
+        if bulk:  # the bulk path itself, not its fallback to add_message (mcap's private state missing)
+            w.add_message = lambda *args, **kwargs: pytest.fail("add_messages fell back to add_message")
         for a, b in ((0, 5), (5, 6), (6, 250), (250, 250), (250, n)):  # blocks, an empty one among them
             if bulk:
                 w.add_messages(channels[a:b], times[a:b], datas[a:b], seqs[a:b])
