@@ -101,7 +101,11 @@ class HalfCarParams:
     def with_scales(self, spring=None, damper=None, ride_height: str = "preserved") -> HalfCarParams:
         """Scale the spring and/or damper of both sides (eq. 25; the paper keeps both sides identical).
         ``ride_height``: see :meth:`lumped.vehicle.characteristics.SuspensionLeg.with_scales`."""
-        return replace(self, leg=self.leg.with_scales(spring=spring, damper=damper, ride_height=ride_height))
+        scaled = replace(self, leg=self.leg.with_scales(spring=spring, damper=damper, ride_height=ride_height))
+        if spring is None and "static_travel" in self.__dict__:
+            # the static travel (spring and stops carrying the static load) does not depend on the damper
+            scaled.__dict__["static_travel"] = self.static_travel
+        return scaled
 
     @cached_property
     def static_travel(self) -> float:

@@ -76,7 +76,11 @@ class QuarterCarParams:
     def with_scales(self, spring=None, damper=None, ride_height: str = "preserved") -> QuarterCarParams:
         """Scale the spring and/or damper (eq. 25); each is a factor or a (compression, extension) pair.
         ``ride_height``: see :meth:`lumped.vehicle.characteristics.SuspensionLeg.with_scales`."""
-        return replace(self, leg=self.leg.with_scales(spring=spring, damper=damper, ride_height=ride_height))
+        scaled = replace(self, leg=self.leg.with_scales(spring=spring, damper=damper, ride_height=ride_height))
+        if spring is None and "static_travel" in self.__dict__:
+            # the static travel (spring and stops carrying the static load) does not depend on the damper
+            scaled.__dict__["static_travel"] = self.static_travel
+        return scaled
 
     @cached_property
     def static_travel(self) -> float:

@@ -375,10 +375,8 @@ class Problem:
         s = (design or self.case.design).scales(x)
         spring, damper = s.get("spring"), s.get("damper")
         sprung = self.base if spring is None else self._sprung(spring)
-        p = sprung.with_scales(damper=damper, ride_height=self.case.ride_height)
-        # the static travel (spring and stops carrying the static load) does not depend on the damper
-        p.__dict__["static_travel"] = sprung.static_travel
-        return p
+        sprung.static_travel  # noqa: B018 (solved once per spring scale; with_scales hands it to the dampers')
+        return sprung.with_scales(damper=damper, ride_height=self.case.ride_height)
 
     def _sprung(self, spring: tuple[float, float]):
         """The base model with only its spring scaled by the (compression, extension) factors ``spring`` [-],
