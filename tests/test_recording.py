@@ -438,14 +438,21 @@ def test_bad_blocks_are_rejected(tmp_path):
 
 
 @pytest.mark.parametrize("compression", ["lz4", "zstd", "none"])
-def test_the_chunk_reader_gives_what_mcaps_reader_gives(tmp_path, compression):
+def test_the_chunk_reader_gives_what_mcaps_reader_gives(tmp_path, compression, monkeypatch):
     """The reader splits the chunks into messages itself (mcap's reader builds a record object per message,
     most of a read's cost): every channel's payloads and log times, in file order, are what mcap's own
     message iterator gives, for each chunk compression and with many chunks."""
     record = synthetic_record("baseline", duration=4.0, sample_dt=0.005)
     record.events.append({"t": 1.25, "kind": "cone_hit", "cone": 7})
     path = _stream(record, tmp_path / "run.mcap", compression=compression, chunk_size=16 * 1024)
-    contents = mcap_io._read_finished(path)
+    import mcap.reader
+
+    def no_fallback(*args, **kwargs):
+        raise AssertionError("the chunks were not split: mcap's iterator ran as the fallback")
+
+    with monkeypatch.context() as m:  # the messages must come from the chunk splitter itself
+        m.setattr(mcap.reader.SeekingReader, "iter_messages", no_fallback)
+        contents = mcap_io._read_finished(path)
     expected: dict[str, tuple[list, list]] = {}
     with open(path, "rb") as f:
         reader = make_reader(f)
