@@ -612,7 +612,13 @@ def _log_message(event: dict) -> bytes:
 # Writer
 
 
-_MESSAGE_RECORD = struct.Struct("<BQHIQQ")  # opcode, record length, channel id, sequence, log and publish time
+# a message record (mcap's layout): opcode and record length, then channel id, sequence, log and publish time
+# [ns] and the payload; the writer packs the whole head, the reader unpacks its parts
+_RECORD_HEAD = struct.Struct("<BQ")
+_MESSAGE_HEAD = struct.Struct("<HIQ")  # channel id, sequence, log time (the publish time follows)
+_MESSAGE_HEAD_SIZE = _MESSAGE_HEAD.size + 8  # up to the payload
+_MESSAGE_RECORD = struct.Struct("<BQHIQQ")
+assert _MESSAGE_RECORD.size == _RECORD_HEAD.size + _MESSAGE_HEAD_SIZE
 
 
 class _MessageIndex(MessageIndex):
@@ -660,7 +666,7 @@ class _Writer(Writer):
                                     else min(stats.message_start_time, min(log_times)))
         stats.message_end_time = max(stats.message_end_time, max(log_times))
         stats.message_count += len(log_times)
-        pack = _MESSAGE_RECORD.pack
+        pack, message_op = _MESSAGE_RECORD.pack, int(Opcode.MESSAGE)
         start = 0
         while start < len(log_times):
             # the messages up to the one that fills the chunk (add_message then finalises it)
@@ -678,9 +684,9 @@ class _Writer(Writer):
                 if index is None:
                     index = indices[ch] = _MessageIndex(channel_id=ch, records=[])
                 index.records.append((t, pos))
-                pieces.append(pack(0x05, 22 + len(d), ch, sequences[end], t, t))
+                pieces.append(pack(message_op, _MESSAGE_HEAD_SIZE + len(d), ch, sequences[end], t, t))
                 pieces.append(d)
-                pos += 31 + len(d)
+                pos += _MESSAGE_RECORD.size + len(d)
                 counts[ch] += 1
                 lo = t if t < lo else lo
                 hi = t if t > hi else hi
@@ -979,12 +985,6 @@ def _check_file(path: Path) -> None:
         raise DataFileError(f"{path}: not an MCAP file (it does not start with the MCAP magic bytes)")
 
 
-# the message records of a chunk: opcode, record length; then channel id, sequence, log time, publish time
-_RECORD_HEAD = struct.Struct("<BQ")
-_MESSAGE_HEAD = struct.Struct("<HIQ")
-_MESSAGE_HEAD_SIZE = 22
-
-
 def _chunk_records(chunk: Chunk) -> bytes:
     """The uncompressed records of a chunk, as mcap's own reader decompresses them."""
     if chunk.compression == "lz4":
@@ -1002,10 +1002,11 @@ def _split_messages(records: bytes, wanted: dict[int, tuple[list, list]]) -> Non
     channels are skipped; mcap's reader builds a record object per message, which costs most of a read."""
     pos, end = 0, len(records)
     record_head, message_head = _RECORD_HEAD.unpack_from, _MESSAGE_HEAD.unpack_from
+    head_size, message = _RECORD_HEAD.size, int(Opcode.MESSAGE)
     while pos < end:
         op, length = record_head(records, pos)
-        pos += 9
-        if op == 0x05:  # Opcode.MESSAGE
+        pos += head_size
+        if op == message:
             channel, _seq, log_time = message_head(records, pos)
             dst = wanted.get(channel)
             if dst is not None:
