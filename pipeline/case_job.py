@@ -7,8 +7,10 @@ objective, each term), the start and optimum metrics, timings and the software v
 
 from __future__ import annotations
 
+import functools
 import math
 import time
+from dataclasses import replace
 from pathlib import Path
 
 import numpy as np
@@ -124,10 +126,65 @@ def write_case_figures(result: CaseResult, out_dir: str | Path, doc: dict, forma
     ``progress``: a :class:`pipeline.progress.Bar` whose child row counts the figures (or None).
     """
     files = _draw_figures(result, out_dir, formats, progress)
+    list_figures(result, out_dir, doc, files)
+    return files
+
+
+def list_figures(result: CaseResult, out_dir: str | Path, doc: dict, files) -> None:
+    """(Re)write a case's ``result.json`` with its figures ``files`` (written, wherever they were drawn)
+    listed, and its timings.
+
+    ``result``: the case result; ``out_dir``: the case's folder; ``doc``: its result document, updated in
+    place; ``files``: the figures' paths or file names.
+    """
     doc["figures"] = [str(Path(f).name) for f in files]
     doc["timings_s"] = jsonable(dict(result.timings))
     write_json(Path(out_dir) / "result.json", doc)
-    return files
+
+
+def figures_payload(result: CaseResult, out_dir: str | Path, vehicle: str | None, formats: tuple[str, ...]) -> dict:
+    """What :func:`figures_task` needs to draw the figures of ``result`` in another process: the result
+    without its live simulation objects (the problem and the two responses, rebuilt there from the case
+    and the vehicle: smaller to send, and the same bits), where to write, and where this process's numba
+    kernels are cached (the other process loads them from there instead of compiling them again).
+
+    ``result``: the case result; ``out_dir``: the case's folder; ``vehicle``: the vehicle file the result was
+    made with (None: the shipped vehicle); ``formats``: the figures' file formats.
+    """
+    from numba.core import config
+
+    lean = replace(result, problem=None, start_response=None, optimum_response=None)
+    return {"result": lean, "out_dir": str(out_dir), "vehicle": vehicle, "formats": tuple(formats),
+            "numba_cache": config.CACHE_DIR or ""}
+
+
+def figures_task(task: dict) -> dict:
+    """Draw the inspection figures of a case in an engine worker (:func:`figures_payload`): the case's
+    problem is rebuilt from the case and the vehicle, and the start and optimum responses simulated again
+    as :func:`lumped.study.cases.run_case` made them, so the figures are the ones the calling process would
+    draw. Returns the figures' file names and the time they took [s] (``result.json`` is the caller's to
+    write).
+
+    ``task``: the payload.
+    """
+    from lumped.study.cases import Problem
+    from pipeline.engine import load_callers_kernels
+
+    load_callers_kernels(task["numba_cache"])
+    result = task["result"]
+    problem = Problem(result.case, _vehicle(task["vehicle"]))
+    result = replace(result, problem=problem, start_response=problem.simulate(result.start),
+                     optimum_response=problem.simulate(result.x))
+    files = _draw_figures(result, task["out_dir"], tuple(task["formats"]), None)
+    return {"files": [str(Path(f).name) for f in files], "seconds": result.timings["figures"]}
+
+
+@functools.lru_cache(maxsize=4)
+def _vehicle(path: str | None):
+    """The vehicle of file ``path`` (None: the shipped one), loaded once per process."""
+    from lumped.vehicle.description import load_vehicle
+
+    return load_vehicle(path or None)
 
 
 def _draw_figures(result: CaseResult, out_dir, formats, progress) -> list[Path]:

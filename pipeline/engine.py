@@ -182,6 +182,43 @@ def _copy_source_caches(dst: Path) -> None:
                     continue
 
 
+_WORKER_CACHE: list[Path | None] = [None]  # this worker's own numba cache folder (set by WorkerSetup)
+_SEEN_CALLER_FILES: dict[str, tuple[int, int]] = {}  # a caller's cache file -> (size, mtime) when copied
+
+
+def load_callers_kernels(cache_dir: str) -> None:
+    """In a worker: copy into its own numba cache the kernels that the process submitting its tasks has
+    cached since the worker started (the lumped kernels a cold job compiles while its workers already run),
+    so that a task using them loads them instead of compiling them again (25 CPU-s for the half car's):
+    the kernels cached beside their sources (:func:`_copy_source_caches`) and, when the caller has its own
+    ``NUMBA_CACHE_DIR``, the files there that are new or changed since the last call. Does nothing outside a
+    worker with a cache of its own (the calling process itself, the serial engine).
+
+    ``cache_dir``: the caller's ``NUMBA_CACHE_DIR`` ("" when it caches beside the sources).
+    """
+    local = _WORKER_CACHE[0]
+    if local is None or (cache_dir and Path(cache_dir).resolve() == local.resolve()):
+        return
+    if cache_dir and Path(cache_dir).is_dir():
+        src = Path(cache_dir)
+        for f in src.rglob("*"):
+            if not f.is_file() or f.name.endswith(".tmp") or f.name == ".lock":
+                continue
+            try:
+                st = f.stat()
+                if _SEEN_CALLER_FILES.get(str(f)) == (st.st_size, st.st_mtime_ns):
+                    continue
+                target = local / f.relative_to(src)
+                target.parent.mkdir(parents=True, exist_ok=True)
+                tmp = target.with_name(f"{target.name}.{os.getpid()}.tmp")
+                shutil.copy2(f, tmp)
+                os.replace(tmp, target)
+                _SEEN_CALLER_FILES[str(f)] = (st.st_size, st.st_mtime_ns)
+            except OSError:  # a file replaced while it was read: copied at the next call, or compiled
+                continue
+    _copy_source_caches(local)
+
+
 @contextmanager
 def one_thread():
     """numba's parallel loops on one thread in the calling thread while the block runs (a task gets one
@@ -224,6 +261,7 @@ class WorkerSetup(WorkerPlugin):
                 from numba.core import config
 
                 config.CACHE_DIR = str(local)
+            _WORKER_CACHE[0] = local
         if not self.warm:
             return
         seed = _cache_root()
@@ -306,6 +344,11 @@ class Engine:
         if self.serial:
             return "this process (no workers)"
         return f"local Dask cluster of {self.workers} single-threaded worker processes"
+
+    @property
+    def started(self) -> bool:
+        """Whether the engine runs tasks on workers now or is starting to (:meth:`start_in_background`)."""
+        return not self.serial and (self.client is not None or self._starter is not None)
 
     @property
     def n_workers(self) -> int:
@@ -414,18 +457,20 @@ class Engine:
         if self._start_error is not None:
             raise self._start_error
 
-    def submit(self, fn: Callable, payloads: Sequence, shared=None) -> Batch:
+    def submit(self, fn: Callable, payloads: Sequence, shared=None, priority: int = 0) -> Batch:
         """Send ``fn(payload)`` for every one of ``payloads`` to the workers without waiting for them; the
-        returned :class:`Batch` gathers the results (:meth:`Batch.gather`). In the calling process (no
-        cluster) the tasks run when gathered.
+        returned :class:`Batch` gathers the results (:meth:`Batch.gather`, or :meth:`Batch.poll` for those
+        done so far). In the calling process (no cluster) the tasks run when gathered.
 
         ``fn``: a module-level function; ``payloads``: one payload per task; ``shared``: data every task
-        needs (``fn(payload, shared)`` is called instead), sent to each worker once.
+        needs (``fn(payload, shared)`` is called instead), sent to each worker once; ``priority``: Dask's
+        task priority (higher first among the tasks waiting for a worker; 0 by default, so a lower one
+        takes a worker only when no other task waits).
         """
         if getattr(fn, "__module__", "__main__") == "__main__":
             raise EngineError(f"task function {getattr(fn, '__name__', fn)!r} is defined in __main__; workers can "
                               "only run functions of importable modules")
-        batch = Batch(self, fn, list(payloads), shared)
+        batch = Batch(self, fn, list(payloads), shared, priority)
         if self.serial or not batch.payloads:
             return batch
         with self._lock:
@@ -478,15 +523,20 @@ class Batch:
     """Tasks submitted to an :class:`Engine` (:meth:`Engine.submit`) whose results are not gathered yet.
 
     ``engine``: the engine they run on; ``fn``: the task function; ``payloads``: one payload per task;
-    ``shared``: data every task gets beside its payload (or None).
+    ``shared``: data every task gets beside its payload (or None); ``priority``: Dask's priority of its
+    tasks (higher first).
     """
 
-    def __init__(self, engine: Engine, fn: Callable, payloads: list, shared):
+    def __init__(self, engine: Engine, fn: Callable, payloads: list, shared, priority: int = 0):
         self.engine = engine
         self.fn = fn
         self.payloads = payloads
         self.shared = shared
+        self.priority = int(priority)
         self.futures = None
+        self.results: list = [None] * len(payloads)
+        self.taken: set[int] = set()  # the tasks whose results were handed over (gather, poll)
+        self.timings: dict[int, TaskTiming] = {}  # where and when each of them ran
         self._sent = threading.Event()  # set when the tasks are on the cluster (or sending them failed)
         self._error: BaseException | None = None
 
@@ -502,16 +552,68 @@ class Batch:
                 [shared] = client.scatter([shared], hash=False, broadcast=True)
             # keys carry the index, so a result is placed by its key whatever order the tasks finish in
             self.futures = [client.submit(_run_task, self.fn, p, i, shared, key=f"suspopt-task-{i}-{tag}",
-                                          pure=False) for i, p in enumerate(self.payloads)]
+                                          pure=False, priority=self.priority) for i, p in enumerate(self.payloads)]
         except BaseException as e:  # re-raised by gather, in the caller's thread
             self._error = e
         finally:
             self._sent.set()
 
+    @property
+    def done(self) -> bool:
+        """Whether every result has been handed over."""
+        return len(self.taken) == len(self.payloads)
+
+    def _hand(self, raw: dict, received: float, on_result: Callable | None):
+        """Record the raw outcome ``raw`` of a task (received at ``received``, time.time() [s]) and hand its
+        result to ``on_result``."""
+        i = raw["index"]
+        self.engine.timings.append(TaskTiming(i, raw["host"], raw["pid"], raw["start"], raw["end"], received,
+                                              raw.get("cpu", 0.0)))
+        self.timings[i] = self.engine.timings[-1]
+        res = raw["result"] if raw["ok"] else TaskFailure(i, raw["error"], raw["message"])
+        self.results[i] = res
+        self.taken.add(i)
+        if on_result is not None:
+            on_result(i, res)
+        return res
+
+    def _outcome(self, f, i: int) -> dict:
+        """The raw outcome of the finished future ``f`` of task ``i`` (a dead worker's as a failure)."""
+        from distributed.client import FutureCancelledError
+        from distributed.scheduler import KilledWorker
+
+        try:
+            return f.result()
+        except KilledWorker as e:  # the worker died (twice) under this task
+            return {"ok": False, "error": "KilledWorker", "message": f"the worker running it died ({e})",
+                    "index": i, "host": "", "pid": 0, "start": time.time(), "end": time.time()}
+        except (FutureCancelledError, OSError) as e:
+            raise EngineError(f"lost the connection to {self.engine.describe()} ({type(e).__name__}: {e})") \
+                from None
+
+    def poll(self, on_result: Callable | None = None) -> int:
+        """Hand over the results of the tasks that have finished since the last call, without waiting for the
+        others (none in the calling process: its tasks run when gathered). Returns how many were handed.
+
+        ``on_result(index, result)``: called in the calling process for each of them.
+        """
+        if self.engine.serial or not self._sent.is_set() or self.futures is None:
+            if self._error is not None:
+                raise self._error
+            return 0
+        n = 0
+        for i, f in enumerate(self.futures):
+            if i not in self.taken and f.done():
+                self._hand(self._outcome(f, i), time.time(), on_result)
+                f.release()
+                n += 1
+        return n
+
     def gather(self, on_result: Callable | None = None, progress: Callable | None = None,
                units: Sequence[float] | None = None) -> list:
         """Wait for every task of the batch and return the results in payload order (a :class:`TaskFailure`
-        where a task raised a SuspoptError).
+        where a task raised a SuspoptError); the tasks already handed over by :meth:`poll` are not handed
+        again.
 
         on_result(index, result): called in the calling process as each task finishes (in completion
             order), e.g. to write its output at once.
@@ -522,55 +624,38 @@ class Batch:
         engine, payloads = self.engine, self.payloads
         units = [1.0] * len(payloads) if units is None else [float(u) for u in units]
         total = sum(units)
-        results: list = [None] * len(payloads)
-        done = 0.0
+        done = sum(units[i] for i in self.taken)
         t0 = time.perf_counter()
 
         def take(raw: dict, received: float):
             nonlocal done
-            i = raw["index"]
-            engine.timings.append(TaskTiming(i, raw["host"], raw["pid"], raw["start"], raw["end"], received,
-                                             raw.get("cpu", 0.0)))
-            res = raw["result"] if raw["ok"] else TaskFailure(i, raw["error"], raw["message"])
-            results[i] = res
-            done += units[i]
-            if on_result is not None:
-                on_result(i, res)
+            self._hand(raw, received, on_result)
+            done += units[raw["index"]]
             if progress is not None:
                 elapsed = time.perf_counter() - t0
                 progress(done, total, elapsed * (total - done) / done if done > 0 else None)
 
         if not payloads:
-            return results
+            return self.results
         if engine.serial:
             for i, p in enumerate(payloads):
-                take(_run_task(self.fn, p, i, self.shared), time.time())
-            return results
+                if i not in self.taken:
+                    take(_run_task(self.fn, p, i, self.shared), time.time())
+            return self.results
         engine.wait_started()
         self._sent.wait()
         if self._error is not None:
             raise self._error
         from distributed import as_completed
-        from distributed.client import FutureCancelledError
-        from distributed.scheduler import KilledWorker
 
         futures = self.futures
         index = {f.key: i for i, f in enumerate(futures)}
         try:
-            for f in as_completed(futures, loop=engine.client.loop):
-                try:
-                    raw = f.result()
-                except KilledWorker as e:  # the worker died (twice) under this task
-                    i = index[f.key]
-                    raw = {"ok": False, "error": "KilledWorker", "message": f"the worker running it died ({e})",
-                           "index": i, "host": "", "pid": 0, "start": time.time(), "end": time.time()}
-                except (FutureCancelledError, OSError) as e:
-                    raise EngineError(f"lost the connection to {engine.describe()} ({type(e).__name__}: {e})") \
-                        from None
-                take(raw, time.time())
+            for f in as_completed([f for i, f in enumerate(futures) if i not in self.taken], loop=engine.client.loop):
+                take(self._outcome(f, index[f.key]), time.time())
                 f.release()
         finally:
-            for f in futures:
-                if not f.done():
+            for i, f in enumerate(futures):
+                if i not in self.taken and not f.done():
                     f.cancel()
-        return results
+        return self.results

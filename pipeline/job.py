@@ -29,6 +29,7 @@ from __future__ import annotations
 import dataclasses
 import json
 import math
+import os
 import time
 from dataclasses import replace
 from pathlib import Path
@@ -81,9 +82,11 @@ def _verify_task(task: dict) -> dict:
 class _State:
     """The summary document, rewritten after every step, and the record of every output file."""
 
-    def __init__(self, out: Path, config: RunConfig, previous: dict | None = None):
+    def __init__(self, out: Path, config: RunConfig, previous: dict | None = None, timeline: list | None = None):
         self.out = out
         self.t0 = time.perf_counter()
+        self.t0_wall = time.time()
+        self.timeline = timeline  # the schedule, when asked for (run_pipeline's ``timeline``)
         prov = provenance()
         self.doc = {"schema": SUMMARY_SCHEMA, "status": "running", "software_version": prov["software_version"],
                     "git_commit": prov["git_commit"], "git_dirty": prov["git_dirty"],
@@ -94,6 +97,19 @@ class _State:
         self.expected: list[str] = []
         self.previous = previous or {}  # the summary of the earlier run in this folder (resume)
         self.frozen: dict = {}  # final parts of the document, serialised once (pipeline.outputs.dumps_json)
+
+    def event(self, what: str, where: str, start: float, end: float) -> None:
+        """Note in the timeline (if one is kept) that ``what`` ran in ``where`` ("main", "worker <pid>") from
+        ``start`` to ``end`` (time.time() [s])."""
+        if self.timeline is not None:
+            self.timeline.append({"what": what, "where": where, "start": start - self.t0_wall,
+                                  "end": end - self.t0_wall})
+
+    def task_event(self, what: str, timing) -> None:
+        """Note an engine task ``what`` in the timeline from its :class:`pipeline.engine.TaskTiming`."""
+        if timing is not None:
+            self.event(what, f"worker {timing.pid}" if timing.pid != os.getpid() else "main", timing.start,
+                       timing.end)
 
     def expect(self, *paths: str):
         self.expected.extend(paths)
@@ -157,16 +173,25 @@ def case_name(entry: str) -> str:
     return load_case(entry).name
 
 
-def build_sets(config: RunConfig, results: dict[str, CaseResult], fixed_only: bool = False) -> list[SuspensionSet]:
+def set_cases(spec) -> list[str]:
+    """The names of the cases whose optima a set of the configuration (``spec``) takes (none for a set with
+    its suspension given)."""
+    if spec.suspension is not None:
+        return []
+    return [case_name(c) for c in (spec.front_case, spec.rear_case) if c is not None]
+
+
+def build_sets(config: RunConfig, results: dict[str, CaseResult], ready_only: bool = False) -> list[SuspensionSet]:
     """The suspension sets of ``config`` from the case results (keyed by case name; a set may name its
     case by path, as the case list may).
 
-    ``config``: the run configuration; ``results``: the case results; ``fixed_only``: only the sets that take
-    no case optimum (buildable before any case has run).
+    ``config``: the run configuration; ``results``: the case results; ``ready_only``: only the sets whose
+    cases are all in ``results`` (with none: the sets that take no case optimum, buildable before any case
+    has run).
     """
     sets = []
     for spec in config.sets:
-        if fixed_only and spec.suspension is None and (spec.front_case is not None or spec.rear_case is not None):
+        if ready_only and not all(c in results for c in set_cases(spec)):
             continue
         if spec.suspension is not None:
             sets.append(SuspensionSet(spec.name, spec.suspension.front, spec.suspension.rear))
@@ -183,8 +208,35 @@ def build_sets(config: RunConfig, results: dict[str, CaseResult], fixed_only: bo
     return sets
 
 
+def case_order(config: RunConfig) -> list[str]:
+    """The names of the configured cases in the order the job runs them when nothing else decides: the
+    cases of the suspension sets first, set by set in the configured order (so each set's full-car runs can
+    start as soon as its cases are done), each after the case named in its ``previous`` when the job runs
+    that too; then the cases that feed no set, in the configured order.
+
+    ``config``: the run configuration.
+    """
+    cases = {case_name(c): load_case(c) for c in config.cases}
+    order: list[str] = []
+
+    def add(name: str) -> None:
+        if name in order or name not in cases:
+            return
+        if cases[name].previous:
+            add(case_name(cases[name].previous))
+        order.append(name)
+
+    for spec in config.sets:
+        for name in set_cases(spec):
+            add(name)
+    for name in cases:
+        add(name)
+    return order
+
+
 def run_pipeline(config: RunConfig | str | Path | None = None, out_dir: str | Path = "out/run",
-                 progress=True, resume: bool = False, notify=None, early_start: bool = True) -> dict:
+                 progress=True, resume: bool = False, notify=None, early_start: bool = True,
+                 timeline: list | None = None) -> dict:
     """Run the whole job and return the summary document (also written to ``out_dir/summary.json``).
 
     ``progress`` is a :class:`pipeline.progress.Progress` display, or True / False for the default display
@@ -196,7 +248,9 @@ def run_pipeline(config: RunConfig | str | Path | None = None, out_dir: str | Pa
     ``config``: the run configuration, or the path of its TOML file (None: the shipped default);
     ``early_start``: start the engine's workers and the full-car runs that need no case optimum while the
     cases run, and draw the cases' figures while the full car runs (False: one stage after the other; the
-    results are the same).
+    results are the same); ``timeline``: a list to which the job appends its schedule, one dict per case,
+    engine task and main-process phase ("what", "where": "main" or "worker <pid>", "start" and "end" [s]
+    from the job's start), for ``benchmarks/pipeline_time.py --timeline`` (None: none kept).
     """
     from pipeline.progress import Progress
 
@@ -207,7 +261,7 @@ def run_pipeline(config: RunConfig | str | Path | None = None, out_dir: str | Pa
     lock = OutputLock(out, f"suspopt run --out {out}").acquire()
     try:
         previous = _previous_run(out, lock, resume, notify or (lambda msg: None))
-        state = _State(out, config, previous if resume else None)
+        state = _State(out, config, previous if resume else None, timeline)
         state.names = names
         for name in config.cases:
             state.expect(f"cases/{names['cases'][name]}/result.json")
@@ -306,29 +360,34 @@ def _run(config: RunConfig, out: Path, state: _State, display, early_start: bool
     full_car = _FullCarRuns(config, out, state, vehicle, vehicle_digest, code)
     kernels = None
     try:  # the engine's workers and the warm-up process are closed whatever fails from here on
-        kernels = _KernelWarmup([load_case(n).model for n in config.cases] if early_start else [])
+        models = {case_name(c): load_case(c).model for c in config.cases}
+        kernels = _KernelWarmup([models[n] for n in case_order(config)] if early_start else [])
         if early_start:
             # the workers' warm-up (the full car's kernels) and the full-car runs of the sets that take no
             # case optimum go to the engine now and run beside the cases (on a resume, only if some run
             # must be made again)
-            full_car.submit(build_sets(config, {}, fixed_only=True), start=not state.previous)
+            full_car.submit(build_sets(config, {}, ready_only=True), start=not state.previous)
         _run_stages(config, out, state, display, early_start, vehicle, code, vehicle_digest, full_car, kernels)
     finally:
         if kernels is not None:
             kernels.close()
         full_car.close()
+        # a figure a worker was writing when the job stopped (its workers are gone now) is not an output
+        for p in out.glob(f"cases/*/*{PARTIAL_SUFFIX}"):
+            p.unlink(missing_ok=True)
 
 
 class _KernelWarmup:
     """The lumped kernels of the cases' models compiled in a background process when numba's cache lacks
     them (the first run after an install), so that a later model's compile (the half car's, about 25
     CPU-seconds) runs while this process works through the earlier models' cases: the process compiles the
-    models in the order of the cases, and the cases of a model wait (:meth:`wait`) until it has, then load
-    the kernels from the cache. It compiles the first model too, before the first case starts, so no two
-    processes ever write a cache entry at the same time. Nothing starts when every kernel is cached, or when
-    only the first model's would be compiled (nothing to overlap with).
+    models in the order given, and a case whose model is still compiling (:meth:`pending`) waits
+    (:meth:`wait`) unless the job has another case to run meanwhile, then loads the kernels from the cache.
+    It compiles the first model too, before the first case starts, so no two processes ever write a cache
+    entry at the same time. Nothing starts when every kernel is cached, or when only the first model's would
+    be compiled (nothing to overlap with).
 
-    ``models``: the cases' models in order ("quarter" / "half"; repeats allowed).
+    ``models``: the cases' models in the order the job needs them ("quarter" / "half"; repeats allowed).
     """
 
     def __init__(self, models: list[str]):
@@ -340,17 +399,40 @@ class _KernelWarmup:
         order = list(dict.fromkeys(models))
         self.todo = [m for m in order if not compiled(m)]
         self.proc = None
+        self._text = b""  # what the process printed that is not a whole line yet
         if not self.todo or self.todo == order[:1]:
             self.todo = []
             return
         self.proc = subprocess.Popen([sys.executable, "-m", "lumped.models.warm_kernels", *self.todo],
-                                     stdout=subprocess.PIPE, stderr=subprocess.DEVNULL, text=True)
+                                     stdout=subprocess.PIPE, stderr=subprocess.DEVNULL, bufsize=0)
+
+    def _read(self, block: bool) -> None:
+        """Take the models the process has reported done (each a line with its name) off ``todo``; ``block``:
+        wait for the next line (else only read what is there now)."""
+        import os
+        import select
+
+        fd = self.proc.stdout.fileno()
+        if not block and not select.select([fd], [], [], 0.0)[0]:
+            return
+        chunk = os.read(fd, 4096)
+        if not chunk:  # the process ended
+            self.close()
+            return
+        self._text += chunk
+        *lines, self._text = self._text.split(b"\n")
+        for line in lines:
+            name = line.decode().strip()
+            if name in self.todo:
+                self.todo = self.todo[self.todo.index(name) + 1:]
 
     def pending(self, model: str) -> bool:
         """Whether ``model``'s kernels are still being compiled in the background (:meth:`wait` would wait).
 
         ``model``: "quarter" or "half".
         """
+        if model in self.todo and self.proc is not None:
+            self._read(block=False)
         return model in self.todo and self.proc is not None
 
     def wait(self, model: str) -> None:
@@ -360,12 +442,7 @@ class _KernelWarmup:
         ``model``: the model a case is about to run.
         """
         while model in self.todo and self.proc is not None:
-            line = self.proc.stdout.readline()
-            if not line:  # the process ended
-                self.close()
-                return
-            if line.strip() in self.todo:
-                self.todo = self.todo[self.todo.index(line.strip()) + 1:]
+            self._read(block=True)
 
     def close(self) -> None:
         """Stop the background process if it still runs (the job ended early) and release it."""
@@ -378,30 +455,56 @@ class _KernelWarmup:
         self.todo = []
 
 
+def _next_case(remaining: list[str], cases: dict, kernels: _KernelWarmup) -> str:
+    """The case to run next among ``remaining`` (names in the order of preference): the first whose
+    ``previous`` case is done and whose kernels are not compiling in the background, or, if every such
+    case waits for a compile, the first whose ``previous`` is done.
+
+    ``remaining``: the cases still to run; ``cases``: every case by name; ``kernels``: the background compile.
+    """
+    ready = [n for n in remaining
+             if not cases[n].previous or case_name(cases[n].previous) not in remaining]
+    return next((n for n in ready if not kernels.pending(cases[n].model)), ready[0])
+
+
 def _run_stages(config: RunConfig, out: Path, state: _State, display, early_start: bool, vehicle, code: str,
                 vehicle_digest: str, full_car: _FullCarRuns, kernels: _KernelWarmup) -> None:
     from lumped.study.cases import run_case
 
     names = state.names
-    # 1. optimisation cases (their figures, with early start, are drawn while the full car runs)
+    # 1. optimisation cases: with early start in the order the sets need them (case_order), each set's
+    # full-car runs submitted as soon as its cases are done, and each case's figures drawn while the job
+    # goes on (on the engine's workers, or in this process while the full car runs)
     t0 = time.perf_counter()
     results: dict[str, CaseResult] = {}
     case_inputs: dict[str, str] = {}
-    later_figures = []
+    cases = {}
+    for entry in config.cases:
+        case = shorten_case(load_case(entry), config.duration_scale)
+        cases[case.name] = replace(case, landscape={**case.landscape, "n": config.landscape_n})
+    figures = _CaseFigures(config, out, state, display, full_car if early_start else None)
+    full_car.on_record = figures.poll
     cases_bar = display.bar("optimisation cases", total=len(config.cases))
-    for name in config.cases:
-        case = shorten_case(load_case(name), config.duration_scale)
-        case = replace(case, landscape={**case.landscape, "n": config.landscape_n})
+    rows = {n: cases_bar.child(f"  case {n}", start=False) for n in cases}  # shown in the configured order
+    remaining = case_order(config) if early_start else list(cases)
+    while remaining:
+        case = cases[_next_case(remaining, cases, kernels)]
+        remaining.remove(case.name)
         if kernels.pending(case.model):  # the figures of the cases so far are drawn while the kernels compile
-            _draw_case_figures(config, out, state, display, later_figures)
+            figures.draw_here()
+        t_wait = time.time()
         kernels.wait(case.model)
+        if time.time() - t_wait > 0.05:
+            state.event(f"wait for the {case.model} car's kernels", "main", t_wait, time.time())
+        t_case = time.time()
         previous = case_name(case.previous) if case.previous else None
         prev = results.get(previous) if previous else None
-        rel = f"cases/{names['cases'][name]}"
+        rel = f"cases/{names['cases'][case.name]}"
         inputs = _digest(dataclasses.asdict(replace(case, source="")), vehicle_digest, code, config.method,
                          config.landscape, config.figures, case_inputs.get(previous), *(["svg"] if config.svg else []))
         case_inputs[case.name] = inputs
-        bar = cases_bar.child(f"  case {case.name}")
+        bar = rows[case.name]
+        bar.start()
         old = state.previous.get("cases", {}).get(case.name)
         files = [f"{rel}/result.json"] + (old or {}).get("figures", [])
         # (a case whose figures were still to be drawn when the earlier run stopped is not complete)
@@ -415,6 +518,7 @@ def _run_stages(config: RunConfig, out: Path, state: _State, display, early_star
             for f in files:
                 state.add_file(f, inputs, reused=True)
             bar.done("reused from the earlier run (same inputs and code)")
+            later = False
         else:
             later = early_start and config.figures
             result, _, doc = optimise_case(case, out / rel, method=config.method, with_landscape=config.landscape,
@@ -422,15 +526,21 @@ def _run_stages(config: RunConfig, out: Path, state: _State, display, early_star
                                            vehicle=vehicle, formats=_formats(config))
             for f in [f"{rel}/result.json"] + [f"{rel}/{f}" for f in doc["figures"]]:
                 state.add_file(f, inputs)
-            if later:
-                later_figures.append((case.name, result, doc, rel, inputs))
         results[case.name] = result
+        state.event(f"case {case.name}", "main", t_case, time.time())
         # the phases of the cases, summed (set-up including the first compile of the kernels a case needs,
         # landscape, search, figures): where a run's time goes
         _add_case_timings(state, result)
         cases_bar.advance(1, case.name)
         state.doc["cases"][case.name] = _case_entry(result, doc, rel)
-        state.doc["outputs"]["figures"] += state.doc["cases"][case.name]["figures"]
+        state.doc["cases"] = {n: state.doc["cases"][n] for n in cases if n in state.doc["cases"]}
+        _order_figures(state)
+        if early_start:  # the sets whose cases are all done: their full-car runs start now
+            full_car.submit([s for s in build_sets(config, results, ready_only=True)
+                             if s.name not in full_car.submitted])
+        if later:
+            figures.add(case.name, result, doc, rel, inputs)
+        figures.poll()
         state.save()
     state.doc["timings_s"]["optimisation"] = time.perf_counter() - t0
     cases_bar.done(f"{len(config.cases)} cases")
@@ -443,12 +553,14 @@ def _run_stages(config: RunConfig, out: Path, state: _State, display, early_star
     t0 = time.perf_counter()
     (out / "verification").mkdir(exist_ok=True)
     full_car.submit([s for s in sets if s.name not in full_car.submitted])
-    _draw_case_figures(config, out, state, display, later_figures)
+    figures.draw_here()
     # the ride runs were sent first: the comparison is made here while the workers still run the
     # verification runs
     full_car.gather(display, ride=True)
     if config.ride and sets:
+        t_cf = time.time()
         _cross_fidelity(config, out, state, display, sets, vehicle, full_car)
+        state.event("cross-fidelity comparison", "main", t_cf, time.time())
     full_car.gather(display, ride=False)
     _order_verification(state, config, sets, names)
     state.doc["outputs"]["mcap"] += [full_car.ride_files[(m, s.name, ls)] for m in config.ride
@@ -463,6 +575,7 @@ def _run_stages(config: RunConfig, out: Path, state: _State, display, early_star
     state.save()
     # 4. recordings, figures, report
     t0 = time.perf_counter()
+    t_out = time.time()
     records = {}
     outputs_inputs = _digest([state.doc["files"].get(_mcap_rel(names, m, s.name), {}).get("sha256")
                               for m in config.manoeuvres for s in sets], code)
@@ -495,6 +608,10 @@ def _run_stages(config: RunConfig, out: Path, state: _State, display, early_star
             state.doc["outputs"]["figures"].append(rel)
             state.add_file(rel, outputs_inputs)
         state.save()
+    t_wait = time.time()
+    figures.gather()  # the report shows them
+    state.doc["timings_s"]["case_figures_wait"] = time.time() - t_wait
+    state.event("wait for the case figures", "main", t_wait, time.time())
     if config.report:
         from pipeline.report import write_report
 
@@ -503,33 +620,112 @@ def _run_stages(config: RunConfig, out: Path, state: _State, display, early_star
         state.doc["outputs"]["report"] = "report.html"
         state.add_file("report.html", outputs_inputs)
     state.doc["timings_s"]["outputs"] = time.perf_counter() - t0
+    state.event("outputs (recordings, verification figures, report)", "main", t_out, time.time())
 
 
-def _draw_case_figures(config: RunConfig, out: Path, state: _State, display, later_figures: list) -> None:
-    """Draw the figures of the cases in ``later_figures`` (name, result, result document, folder, inputs
-    digest), record them in the summary, and empty the list.
+class _CaseFigures:
+    """The inspection figures of the cases whose figures are drawn after the case (early start): as tasks on
+    the engine's local workers when it has two or more (submitted as soon as the case is done, at a
+    priority below the full-car runs, so a worker takes one only when no run waits), else in this process
+    (:meth:`draw_here`, while the full car runs or a kernel compiles). A case's figures are listed (in its
+    ``result.json`` and the summary) once they are written; those submitted are expected outputs, so an
+    interrupted run lists what it did not write.
 
     ``config``: the run configuration; ``out``: the output folder; ``state``: the run's summary state;
-    ``display``: the progress display; ``later_figures``: the cases whose figures are still to draw.
+    ``display``: the progress display; ``full_car``: the job's full-car runs, whose engine takes the
+    figures (None: every figure in this process).
     """
-    if not later_figures:
-        return
-    from pipeline.case_job import write_case_figures
 
-    fig_bar = display.bar("case figures", total=len(later_figures))
-    for name, result, doc, rel, inputs in later_figures:
-        files = write_case_figures(result, out / rel, doc, formats=_formats(config))
-        for f in [f"{rel}/result.json"] + [f"{rel}/{Path(f).name}" for f in files]:
-            state.add_file(f, inputs)
-        state.doc["timings_s"]["cases_figures"] = (state.doc["timings_s"].get("cases_figures", 0.0)
-                                                   + result.timings.get("figures", 0.0))
-        entry = state.doc["cases"][name]
-        entry["figures"] = [f"{rel}/{Path(f).name}" for f in files]
-        state.doc["outputs"]["figures"] += entry["figures"]
-        fig_bar.advance(1, name)
-        state.save()
-    fig_bar.done(f"{len(later_figures)} cases")
-    later_figures.clear()
+    PRIORITY = -1  # Dask priority of a figure task (the full-car runs have 0)
+
+    def __init__(self, config: RunConfig, out: Path, state: _State, display, full_car: _FullCarRuns | None):
+        self.config, self.out, self.state, self.display = config, out, state, display
+        engine = full_car.engine if full_car is not None else None
+        # a local cluster's workers share this folder and cores; a remote cluster's do not
+        self.engine = engine if engine is not None and engine.scheduler is None and engine.workers >= 2 else None
+        self.here: list[tuple] = []  # (name, result, result document, folder, inputs digest) to draw here
+        self.tasks: list[tuple] = []  # (batch, the same) on the workers, not recorded yet
+
+    def add(self, name: str, result: CaseResult, doc: dict, rel: str, inputs: str) -> None:
+        """Draw the figures of case ``name`` (its ``result`` and result document ``doc``, in folder ``rel`` of
+        the output, made from ``inputs``): on a worker if the engine runs, else later in this process."""
+        from pipeline.plots import case_figure_stems
+
+        formats = _formats(self.config)
+        stems = case_figure_stems(name, result.landscape is not None).values()
+        self.state.expect(*[f"{rel}/{stem}.{k}" for stem in stems for k in formats])
+        item = (name, result, doc, rel, inputs)
+        if self.engine is None or not self.engine.started:
+            self.here.append(item)
+            return
+        from pipeline.case_job import figures_payload, figures_task
+
+        payload = figures_payload(result, self.out / rel, self.config.vehicle or None, formats)
+        self.tasks.append((self.engine.submit(figures_task, [payload], priority=self.PRIORITY), item))
+
+    def poll(self) -> None:
+        """Record the figures the workers have written since the last call (without waiting)."""
+        for batch, item in self.tasks:
+            batch.poll(lambda i, res, item=item, batch=batch: self._record(item, res, batch.timings.get(i)))
+        self.tasks = [(b, item) for b, item in self.tasks if not b.done]
+
+    def gather(self) -> None:
+        """Wait for the figures still drawn on the workers and record them."""
+        for batch, item in self.tasks:
+            batch.gather(lambda i, res, item=item, batch=batch: self._record(item, res, batch.timings.get(i)))
+        self.tasks = []
+
+    def _record(self, item: tuple, res, timing=None) -> None:
+        from pipeline.case_job import list_figures, write_case_figures
+        from pipeline.engine import TaskFailure
+
+        name, result, doc, rel, inputs = item
+        self.state.task_event(f"figures {name}", timing)
+        if isinstance(res, TaskFailure):  # the worker could not draw them (it died): drawn here instead
+            t0 = time.time()
+            files = write_case_figures(result, self.out / rel, doc, formats=_formats(self.config))
+            self.state.event(f"figures {name}", "main", t0, time.time())
+        else:
+            result.timings["figures"] = res["seconds"]
+            files = res["files"]
+            list_figures(result, self.out / rel, doc, files)
+        _record_case_figures(self.state, name, result, rel, inputs, files)
+
+    def draw_here(self) -> None:
+        """Draw the figures of the cases waiting for this process, and record them."""
+        if not self.here:
+            return
+        from pipeline.case_job import write_case_figures
+
+        fig_bar = self.display.bar("case figures", total=len(self.here))
+        for name, result, doc, rel, inputs in self.here:
+            t0 = time.time()
+            files = write_case_figures(result, self.out / rel, doc, formats=_formats(self.config))
+            self.state.event(f"figures {name}", "main", t0, time.time())
+            _record_case_figures(self.state, name, result, rel, inputs, files)
+            fig_bar.advance(1, name)
+        fig_bar.done(f"{len(self.here)} cases")
+        self.here.clear()
+
+
+def _record_case_figures(state: _State, name: str, result: CaseResult, rel: str, inputs: str, files) -> None:
+    """Record in the summary the figures ``files`` of case ``name`` (its ``result``, in folder ``rel``, made
+    from ``inputs``) and its rewritten result.json."""
+    for f in [f"{rel}/result.json"] + [f"{rel}/{Path(f).name}" for f in files]:
+        state.add_file(f, inputs)
+    state.doc["timings_s"]["cases_figures"] = (state.doc["timings_s"].get("cases_figures", 0.0)
+                                               + result.timings.get("figures", 0.0))
+    state.doc["cases"][name]["figures"] = [f"{rel}/{Path(f).name}" for f in files]
+    _order_figures(state)
+    state.save()
+
+
+def _order_figures(state: _State) -> None:
+    """List the cases' figures first, in the configured order of the cases (whatever order they were drawn
+    in), then the other figures in the order they were written."""
+    figures = state.doc["outputs"]["figures"]
+    state.doc["outputs"]["figures"] = [f for c in state.doc["cases"].values() for f in c["figures"]] \
+        + [f for f in figures if not f.startswith("cases/")]
 
 
 def _formats(config: RunConfig) -> tuple[str, ...]:
@@ -572,6 +768,7 @@ class _FullCarRuns:
         self.gathered = 0
         self.waited = 0.0  # s, this process's time waiting for the runs
         self.run_seconds: dict[str, float] = {}  # s, the runs' own wall times in their workers, by kind
+        self.on_record = None  # called after each run is recorded (e.g. to record figures drawn meanwhile)
 
     def inputs(self, task: dict) -> str:
         """The digest of what a run ``task`` depends on (all but its output path and the vehicle file's
@@ -628,20 +825,26 @@ class _FullCarRuns:
         if self.bar is None and self.batches:
             self.bar = display.bar("full-car runs", total=sum(len(t) for t, _ in self.batches))
         t0 = time.perf_counter()
+        t_wall = time.time()
         todo = [b for b in self.batches if bool(b[0][0].get("ride")) == ride]
         self.batches = [b for b in self.batches if bool(b[0][0].get("ride")) != ride]
         for tasks, batch in todo:
-            batch.gather(on_result=lambda i, res, tasks=tasks: self._record(tasks[i], res, self.bar))
+            batch.gather(on_result=lambda i, res, tasks=tasks, batch=batch: self._record(tasks[i], res, self.bar,
+                                                                                        batch.timings.get(i)))
             self.gathered += len(tasks)
         self.waited += time.perf_counter() - t0
+        if todo:
+            self.state.event(f"wait for the {'ride' if ride else 'verification'} runs", "main", t_wall, time.time())
         if self.bar is not None and not self.batches:
             self.bar.done(f"{self.gathered} full-car runs")
             self.bar = None
 
-    def _record(self, task: dict, res, bar) -> None:
+    def _record(self, task: dict, res, bar, timing=None) -> None:
         from pipeline.engine import TaskFailure
 
         state, out = self.state, self.out
+        state.task_event(f"{'ride' if task.get('ride') else 'run'} {task['manoeuvre']}, {task['set']['name']}"
+                         + (f", {task['load_state']}" if task.get("ride") else ""), timing)
         if isinstance(res, TaskFailure):  # the worker died under the run
             res = {"manoeuvre": task["manoeuvre"], "set": task["set"]["name"], "mcap": task["mcap"],
                    "inputs": task["inputs"], "summary": {"completed": False, "failed": True, "error": str(res)},
@@ -658,6 +861,8 @@ class _FullCarRuns:
             if res.get("ride") is not None:
                 self.ride_records[(task["manoeuvre"], res["set"], task["load_state"])] = res["ride"]
             bar.advance(1, f"{res['manoeuvre']}, {res['set']}, {task['load_state']}")
+            if self.on_record is not None:
+                self.on_record()
             return
         entry = dict(res["summary"])
         entry["mcap"] = rel
@@ -672,6 +877,8 @@ class _FullCarRuns:
         state.save()
         bar.advance(1, f"{res['manoeuvre']}, {res['set']}: peak roll "
                        f"{math.degrees(res['summary'].get('peak_roll', float('nan'))):.2f} deg")
+        if self.on_record is not None:
+            self.on_record()
 
     def task_seconds(self) -> float:
         """The full-car runs' own times summed [s] (each in its worker): the work the engine did."""

@@ -604,22 +604,27 @@ def case_figures(result, out_dir, landscape=None, formats=("png", "svg"), progre
     formats = tuple(formats)
     if not formats:
         raise ValueError("no figure format given")
-    name = result.case.name
     conv = inspection.convergence(result)
-    builders = [("convergence", lambda: convergence_figure(result, conv))]
-    if landscape is not None:
-        builders.append(("landscape", lambda: landscape_figure(result, landscape, conv)))
-    builders += [("characteristics", lambda: characteristics_figure(result)),
-                 ("time_histories", lambda: time_histories_figure(result)),
-                 ("bode", lambda: bode_figure(result))]
+    build = {"convergence": lambda: convergence_figure(result, conv),
+             "landscape": lambda: landscape_figure(result, landscape, conv),
+             "characteristics": lambda: characteristics_figure(result),
+             "time_histories": lambda: time_histories_figure(result), "bode": lambda: bode_figure(result)}
+    stems = case_figure_stems(result.case.name, landscape is not None)
     paths: list[Path] = []
-    for k, (kind, build) in enumerate(builders):
+    for k, (kind, stem) in enumerate(stems.items()):
         if progress is not None:
-            progress(k, len(builders))
-        paths += _save(build(), out / f"{file_stem(name)}_{kind}", formats)
+            progress(k, len(stems))
+        paths += _save(build[kind](), out / stem, formats)
     if progress is not None:
-        progress(len(builders), len(builders))
+        progress(len(stems), len(stems))
     return paths
+
+
+def case_figure_stems(name: str, landscape: bool) -> dict[str, str]:
+    """The file stems of the inspection figures :func:`case_figures` writes for the case ``name``, by
+    figure kind, in the order it writes them; ``landscape``: whether the case has a landscape figure."""
+    kinds = ["convergence"] + (["landscape"] if landscape else []) + ["characteristics", "time_histories", "bode"]
+    return {k: f"{file_stem(name)}_{k}" for k in kinds}
 
 
 # ------------------------------------------------------------------------------------------------------

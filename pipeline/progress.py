@@ -61,9 +61,11 @@ class Progress:
             self._rich.stop()
             self._rich = None
 
-    def bar(self, label: str, total: int | None = None) -> Bar:
-        """A row ``label`` counting to ``total`` steps (None: no bar, the elapsed time and a note only)."""
-        return Bar(self, label, total)
+    def bar(self, label: str, total: int | None = None, start: bool = True) -> Bar:
+        """A row ``label`` counting to ``total`` steps (None: no bar, the elapsed time and a note only);
+        ``start``: its clock runs from now (False: the row waits, shown in its place, until
+        :meth:`Bar.start`)."""
+        return Bar(self, label, total, start)
 
     def note(self, text: str) -> None:
         """A line above the bars (on a terminal), or in the log when verbose.
@@ -81,23 +83,32 @@ class Bar:
     """One row of a :class:`Progress`: ``advance()`` a step, ``update(text)`` its note, ``done(text)``.
 
     ``owner``: the display the row belongs to; ``label``: the row's label; ``total``: the steps to count to
-    (None: no bar, the elapsed time and a note only).
+    (None: no bar, the elapsed time and a note only); ``start``: the row's clock runs from now (False: it
+    waits, with the note "waiting", until :meth:`start`).
     """
 
-    def __init__(self, owner: Progress, label: str, total: int | None):
+    def __init__(self, owner: Progress, label: str, total: int | None, start: bool = True):
         self.owner, self.label, self.total = owner, label, total
         self.t0 = time.perf_counter()
         self._last_line = 0.0
         self._task = None
         if owner._rich is not None:
-            self._task = owner._rich.add_task(label, total=total, info="")
+            self._task = owner._rich.add_task(label, total=total, info="" if start else "waiting", start=start)
 
-    def child(self, label: str, total: int | None = None) -> Bar:
+    def start(self) -> None:
+        """Start the clock of a row made waiting (``start=False``)."""
+        self.t0 = time.perf_counter()
+        if self._task is not None:
+            self.owner._rich.update(self._task, info="")
+            self.owner._rich.start_task(self._task)
+
+    def child(self, label: str, total: int | None = None, start: bool = True) -> Bar:
         """Another row on the same display (e.g. the landscape of the case this row shows).
 
-        ``label``: the new row's label; ``total``: its steps (None: no bar).
+        ``label``: the new row's label; ``total``: its steps (None: no bar); ``start``: as for
+        :meth:`Progress.bar`.
         """
-        return self.owner.bar(label, total)
+        return self.owner.bar(label, total, start)
 
     def update(self, text: str = "", force: bool = False, advance: int = 0) -> None:
         """Set the row's note (on a terminal), or log it when verbose (at most a line a second unless
