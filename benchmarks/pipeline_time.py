@@ -6,9 +6,12 @@ the same job with its stages one after the other (``--sequential``: no early sta
 of the runs that need no case optimum, figures drawn in place), and with one verification worker
 (``--one-worker``: what the process pool buys). ``--cold`` runs the job in a fresh process with empty
 kernel caches (``NUMBA_CACHE_DIR`` for this process, ``SUSPOPT_CACHE_DIR`` for the workers' seed), as the
-first run after an install does.
+first run after an install does. ``--timeline`` prints the schedule of each job (run_pipeline's
+``timeline``): every case, main-process phase and wait, and every engine task (full-car run, ride run,
+case figures) with the process it ran in, start and end in seconds from the job's start, and each
+process's busy and idle time.
 
-Run:  python benchmarks/pipeline_time.py [--cold] [--sequential] [--one-worker] [--repeat N]
+Run:  python benchmarks/pipeline_time.py [--cold] [--sequential] [--one-worker] [--repeat N] [--timeline]
 """
 
 from __future__ import annotations
@@ -27,17 +30,43 @@ from pipeline.config import load_config
 from pipeline.job import run_pipeline
 
 
-def timed(config, out, early_start: bool = True) -> tuple[float, dict, float, float]:
+def timed(config, out, early_start: bool = True, timeline: list | None = None) -> tuple[float, dict, float, float]:
     """Wall time [s] of the job ``config`` written to ``out``, its phase times [s], the CPU time [s] this
     process and its finished children (the workers) used, and this process's own share of it [s] (the main
     process, whose chain is the job's critical path).
 
-    ``config``: the run configuration; ``out``: the output folder; ``early_start``: run_pipeline's option.
+    ``config``: the run configuration; ``out``: the output folder; ``early_start``: run_pipeline's option;
+    ``timeline``: a list for the job's schedule (run_pipeline's ``timeline``), or None.
     """
     cpu0, own0 = _cpu(), _cpu(own=True)
     t0 = time.perf_counter()
-    doc = run_pipeline(config, out, progress=False, early_start=early_start)
+    doc = run_pipeline(config, out, progress=False, early_start=early_start, timeline=timeline)
     return time.perf_counter() - t0, doc["timings_s"], _cpu() - cpu0, _cpu(own=True) - own0
+
+
+def print_timeline(events: list[dict], wall: float) -> None:
+    """Print a job's schedule, process by process (the main process first, then each worker), and each
+    process's time busy and idle until the job's end.
+
+    ``events``: run_pipeline's timeline (what, where, start and end [s] from the job's start); ``wall``: the
+    job's wall time [s].
+    """
+    by_where: dict[str, list[dict]] = {}
+    for e in sorted(events, key=lambda e: e["start"]):
+        by_where.setdefault(e["where"], []).append(e)
+    for where in sorted(by_where, key=lambda w: (w != "main", w)):
+        rows = by_where[where]
+        # waits are not work; the main process's own work is what is not a wait
+        busy = sum(e["end"] - e["start"] for e in rows if not e["what"].startswith("wait"))
+        label = "main process" if where == "main" else where
+        print(f"  {label}: busy {busy:.1f} s of {wall:.1f} s")
+        for e in rows:
+            print(f"    {e['start']:6.1f} - {e['end']:6.1f} s  ({e['end'] - e['start']:5.1f} s)  {e['what']}")
+        if where != "main":
+            gaps = [(a["end"], b["start"]) for a, b in zip(rows, rows[1:]) if b["start"] - a["end"] > 0.5]
+            first, last = rows[0]["start"], rows[-1]["end"]
+            idle = ", ".join(f"{a:.1f}-{b:.1f}" for a, b in gaps)
+            print(f"    idle: before {first:.1f} s, after {last:.1f} s" + (f", and {idle}" if idle else ""))
 
 
 def _cpu(own: bool = False) -> float:
@@ -67,16 +96,20 @@ def cold(args) -> None:
         env = dict(os.environ, NUMBA_CACHE_DIR=f"{tmp}/numba", SUSPOPT_CACHE_DIR=f"{tmp}/suspopt")
         code = ("import json, sys, time, resource; sys.argv = ['x']; t0 = time.perf_counter(); "
                 "from pipeline.job import run_pipeline; "
-                f"doc = run_pipeline(None, {tmp!r} + '/out', progress=False, early_start={not args.sequential}); "
-                "print(json.dumps([time.perf_counter() - t0, doc['timings_s']]))")
+                "events = []; "
+                f"doc = run_pipeline(None, {tmp!r} + '/out', progress=False, early_start={not args.sequential}, "
+                "timeline=events); "
+                "print(json.dumps([time.perf_counter() - t0, doc['timings_s'], events]))")
         cpu0 = _cpu()
         t0 = time.perf_counter()
         out = subprocess.run([sys.executable, "-c", code], env=env, capture_output=True, text=True, check=True)
         wall = time.perf_counter() - t0
-        _, t = json.loads(out.stdout.strip().splitlines()[-1])
+        job_wall, t, events = json.loads(out.stdout.strip().splitlines()[-1])
         report("cold default job (fresh process, empty kernel caches" + (", sequential)" if args.sequential
                                                                          else ")"),
                wall, t, _cpu() - cpu0, load_config().workers)
+        if args.timeline:
+            print_timeline(events, job_wall)
 
 
 def main():
@@ -86,6 +119,7 @@ def main():
     ap.add_argument("--sequential", action="store_true", help="also (with --cold: only) the job without early start")
     ap.add_argument("--one-worker", action="store_true", help="also the job with one verification worker")
     ap.add_argument("--repeat", type=int, default=1, help="runs of each variant")
+    ap.add_argument("--timeline", action="store_true", help="print each job's schedule")
     args = ap.parse_args()
     if args.cold:
         cold(args)
@@ -93,15 +127,18 @@ def main():
     config = load_config()
     with tempfile.TemporaryDirectory() as tmp:
         for k in range(args.repeat):
-            wall, t, cpu, own = timed(config, f"{tmp}/default{k}")
-            report("default job", wall, t, cpu, config.workers, own)
+            variants = [("default job", config, f"{tmp}/default{k}", True)]
             if args.sequential:
-                wall, t, cpu, own = timed(config, f"{tmp}/seq{k}", early_start=False)
-                report("  the same, stages in sequence", wall, t, cpu, config.workers, own)
+                variants.append(("  the same, stages in sequence", config, f"{tmp}/seq{k}", False))
             if args.one_worker:
-                serial = dataclasses.replace(config, workers=1)
-                wall, t, cpu, own = timed(serial, f"{tmp}/serial{k}")
-                report("  the same, one verification worker", wall, t, cpu, 1, own)
+                variants.append(("  the same, one verification worker", dataclasses.replace(config, workers=1),
+                                 f"{tmp}/serial{k}", True))
+            for label, cfg, out, early in variants:
+                events = [] if args.timeline else None
+                wall, t, cpu, own = timed(cfg, out, early_start=early, timeline=events)
+                report(label, wall, t, cpu, cfg.workers, own)
+                if events is not None:
+                    print_timeline(events, wall)
 
 
 if __name__ == "__main__":

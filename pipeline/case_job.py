@@ -142,20 +142,41 @@ def list_figures(result: CaseResult, out_dir: str | Path, doc: dict, files) -> N
     write_json(Path(out_dir) / "result.json", doc)
 
 
-def figures_payload(result: CaseResult, out_dir: str | Path, vehicle: str | None, formats: tuple[str, ...]) -> dict:
+CLAIM_SUFFIX = ".figures-claim"  # the file that says who draws a case's figures (claim_figures)
+
+
+def figures_payload(result: CaseResult, out_dir: str | Path, vehicle: str | None, formats: tuple[str, ...],
+                    claim: str | None = None) -> dict:
     """What :func:`figures_task` needs to draw the figures of ``result`` in another process: the result
     without its live simulation objects (the problem and the two responses, rebuilt there from the case
     and the vehicle: smaller to send, and the same bits), where to write, and where this process's numba
     kernels are cached (the other process loads them from there instead of compiling them again).
 
     ``result``: the case result; ``out_dir``: the case's folder; ``vehicle``: the vehicle file the result was
-    made with (None: the shipped vehicle); ``formats``: the figures' file formats.
+    made with (None: the shipped vehicle); ``formats``: the figures' file formats; ``claim``: the name of
+    the claim (:func:`claim_figures`) the task must win before it draws (None: it draws at once).
     """
     from numba.core import config
 
     lean = replace(result, problem=None, start_response=None, optimum_response=None)
     return {"result": lean, "out_dir": str(out_dir), "vehicle": vehicle, "formats": tuple(formats),
-            "numba_cache": config.CACHE_DIR or ""}
+            "numba_cache": config.CACHE_DIR or "", "claim": claim}
+
+
+def claim_figures(out_dir: str | Path, claim: str) -> bool:
+    """Claim the drawing of a case's figures: True for the first process (of those sharing the folder) that
+    asks, False for any later one. The job's main process and a worker may both reach a case whose
+    figures a worker has not started yet; the claim makes exactly one of them draw.
+
+    ``out_dir``: the case's folder; ``claim``: the claim's name, unique to the job.
+    """
+    import os
+
+    try:
+        os.close(os.open(Path(out_dir) / f".{claim}{CLAIM_SUFFIX}", os.O_CREAT | os.O_EXCL | os.O_WRONLY))
+    except FileExistsError:
+        return False
+    return True
 
 
 def figures_task(task: dict) -> dict:
@@ -163,13 +184,15 @@ def figures_task(task: dict) -> dict:
     problem is rebuilt from the case and the vehicle, and the start and optimum responses simulated again
     as :func:`lumped.study.cases.run_case` made them, so the figures are the ones the calling process would
     draw. Returns the figures' file names and the time they took [s] (``result.json`` is the caller's to
-    write).
+    write), or ``{"claimed_elsewhere": True}`` when another process won the task's claim.
 
     ``task``: the payload.
     """
     from lumped.study.cases import Problem
     from pipeline.engine import load_callers_kernels
 
+    if task.get("claim") and not claim_figures(task["out_dir"], task["claim"]):
+        return {"claimed_elsewhere": True}
     load_callers_kernels(task["numba_cache"])
     result = task["result"]
     problem = Problem(result.case, _vehicle(task["vehicle"]))

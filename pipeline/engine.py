@@ -541,6 +541,9 @@ class Batch:
         self._error: BaseException | None = None
 
     def _send(self) -> None:
+        if self.done:  # cancelled before it could be sent (the engine was still starting)
+            self._sent.set()
+            return
         try:
             client = self.engine.client
             shared = self.shared
@@ -562,6 +565,23 @@ class Batch:
     def done(self) -> bool:
         """Whether every result has been handed over."""
         return len(self.taken) == len(self.payloads)
+
+    @property
+    def finished(self) -> bool:
+        """Whether every task has finished (its result may not be handed over yet); False in the calling
+        process (its tasks run when gathered) until they are gathered."""
+        if self.done or not self.payloads:
+            return True
+        if self.engine.serial or not self._sent.is_set() or self.futures is None:
+            return False
+        return all(f.done() for f in self.futures)
+
+    def cancel(self) -> None:
+        """Cancel the tasks that have not finished (their results will not be handed over)."""
+        for i, f in enumerate(self.futures or []):
+            if i not in self.taken and not f.done():
+                f.cancel()
+        self.taken.update(range(len(self.payloads)))
 
     def _hand(self, raw: dict, received: float, on_result: Callable | None):
         """Record the raw outcome ``raw`` of a task (received at ``received``, time.time() [s]) and hand its

@@ -37,7 +37,7 @@ from pathlib import Path
 from lumped.provenance import provenance
 from lumped.study.cases import CaseResult, load_case
 from lumped.vehicle.suspension_set import AxleSetting, SuspensionSet
-from pipeline.case_job import optimise_case
+from pipeline.case_job import CLAIM_SUFFIX, optimise_case
 from pipeline.config import RunConfig, load_config
 from pipeline.outputs import (
     PARTIAL_SUFFIX,
@@ -372,8 +372,9 @@ def _run(config: RunConfig, out: Path, state: _State, display, early_start: bool
         if kernels is not None:
             kernels.close()
         full_car.close()
-        # a figure a worker was writing when the job stopped (its workers are gone now) is not an output
-        for p in out.glob(f"cases/*/*{PARTIAL_SUFFIX}"):
+        # a figure a worker was writing when the job stopped (its workers are gone now) is not an output;
+        # the claims on drawing the figures (pipeline.case_job.claim_figures) are this job's, or stale
+        for p in [*out.glob(f"cases/*/*{PARTIAL_SUFFIX}"), *out.glob(f"cases/*/.*{CLAIM_SUFFIX}")]:
             p.unlink(missing_ok=True)
 
 
@@ -555,12 +556,16 @@ def _run_stages(config: RunConfig, out: Path, state: _State, display, early_star
     full_car.submit([s for s in sets if s.name not in full_car.submitted])
     figures.draw_here()
     # the ride runs were sent first: the comparison is made here while the workers still run the
-    # verification runs
+    # verification runs; while this process would wait for runs, it draws case figures no worker has started
+    while not full_car.finished(ride=True) and figures.steal_one():
+        pass
     full_car.gather(display, ride=True)
     if config.ride and sets:
         t_cf = time.time()
         _cross_fidelity(config, out, state, display, sets, vehicle, full_car)
         state.event("cross-fidelity comparison", "main", t_cf, time.time())
+    while not full_car.finished(ride=False) and figures.steal_one():
+        pass
     full_car.gather(display, ride=False)
     _order_verification(state, config, sets, names)
     state.doc["outputs"]["mcap"] += [full_car.ride_files[(m, s.name, ls)] for m in config.ride
@@ -608,8 +613,10 @@ def _run_stages(config: RunConfig, out: Path, state: _State, display, early_star
             state.doc["outputs"]["figures"].append(rel)
             state.add_file(rel, outputs_inputs)
         state.save()
+    while figures.steal_one():  # the report shows them
+        pass
     t_wait = time.time()
-    figures.gather()  # the report shows them
+    figures.gather()
     state.doc["timings_s"]["case_figures_wait"] = time.time() - t_wait
     state.event("wait for the case figures", "main", t_wait, time.time())
     if config.report:
@@ -645,6 +652,7 @@ class _CaseFigures:
         self.engine = engine if engine is not None and engine.scheduler is None and engine.workers >= 2 else None
         self.here: list[tuple] = []  # (name, result, result document, folder, inputs digest) to draw here
         self.tasks: list[tuple] = []  # (batch, the same) on the workers, not recorded yet
+        self.claim = f"{os.getpid()}-{time.time_ns()}"  # this job's claims (pipeline.case_job.claim_figures)
 
     def add(self, name: str, result: CaseResult, doc: dict, rel: str, inputs: str) -> None:
         """Draw the figures of case ``name`` (its ``result`` and result document ``doc``, in folder ``rel`` of
@@ -660,8 +668,22 @@ class _CaseFigures:
             return
         from pipeline.case_job import figures_payload, figures_task
 
-        payload = figures_payload(result, self.out / rel, self.config.vehicle or None, formats)
+        payload = figures_payload(result, self.out / rel, self.config.vehicle or None, formats, self.claim)
         self.tasks.append((self.engine.submit(figures_task, [payload], priority=self.PRIORITY), item))
+
+    def steal_one(self) -> bool:
+        """Draw here the figures of the first case whose figures no worker has started (this process would
+        wait otherwise); False when there is none (every figure task is drawn or being drawn)."""
+        from pipeline.case_job import claim_figures
+
+        self.poll()
+        for k, (batch, item) in enumerate(self.tasks):
+            if claim_figures(self.out / item[3], self.claim):
+                batch.cancel()
+                del self.tasks[k]
+                self._draw(item)
+                return True
+        return False
 
     def poll(self) -> None:
         """Record the figures the workers have written since the last call (without waiting)."""
@@ -676,34 +698,37 @@ class _CaseFigures:
         self.tasks = []
 
     def _record(self, item: tuple, res, timing=None) -> None:
-        from pipeline.case_job import list_figures, write_case_figures
+        from pipeline.case_job import list_figures
         from pipeline.engine import TaskFailure
 
         name, result, doc, rel, inputs = item
+        if isinstance(res, TaskFailure) or res.get("claimed_elsewhere"):
+            # the worker could not draw them (it died, or a retry found its own claim): drawn here instead
+            self._draw(item)
+            return
         self.state.task_event(f"figures {name}", timing)
-        if isinstance(res, TaskFailure):  # the worker could not draw them (it died): drawn here instead
-            t0 = time.time()
-            files = write_case_figures(result, self.out / rel, doc, formats=_formats(self.config))
-            self.state.event(f"figures {name}", "main", t0, time.time())
-        else:
-            result.timings["figures"] = res["seconds"]
-            files = res["files"]
-            list_figures(result, self.out / rel, doc, files)
+        result.timings["figures"] = res["seconds"]
+        list_figures(result, self.out / rel, doc, res["files"])
+        _record_case_figures(self.state, name, result, rel, inputs, res["files"])
+
+    def _draw(self, item: tuple) -> None:
+        """Draw and record the figures of the case ``item`` in this process."""
+        from pipeline.case_job import write_case_figures
+
+        name, result, doc, rel, inputs = item
+        t0 = time.time()
+        files = write_case_figures(result, self.out / rel, doc, formats=_formats(self.config))
+        self.state.event(f"figures {name}", "main", t0, time.time())
         _record_case_figures(self.state, name, result, rel, inputs, files)
 
     def draw_here(self) -> None:
         """Draw the figures of the cases waiting for this process, and record them."""
         if not self.here:
             return
-        from pipeline.case_job import write_case_figures
-
         fig_bar = self.display.bar("case figures", total=len(self.here))
-        for name, result, doc, rel, inputs in self.here:
-            t0 = time.time()
-            files = write_case_figures(result, self.out / rel, doc, formats=_formats(self.config))
-            self.state.event(f"figures {name}", "main", t0, time.time())
-            _record_case_figures(self.state, name, result, rel, inputs, files)
-            fig_bar.advance(1, name)
+        for item in self.here:
+            self._draw(item)
+            fig_bar.advance(1, item[0])
         fig_bar.done(f"{len(self.here)} cases")
         self.here.clear()
 
@@ -811,6 +836,9 @@ class _FullCarRuns:
                     else:
                         rides.append(task)
         self.submitted |= {s.name for s in sets}
+        if sets:
+            now = time.time()
+            state.event(f"submit the runs of {', '.join(repr(s.name) for s in sets)}", "main", now, now)
         if (tasks or rides or start) and (config.manoeuvres or config.ride):
             self.engine.start_in_background()
         (self.out / "verification").mkdir(exist_ok=True)
@@ -818,6 +846,10 @@ class _FullCarRuns:
             if batch:
                 self.batches.append((batch, self.engine.submit(_verify_task, batch)))
         state.save()
+
+    def finished(self, ride: bool) -> bool:
+        """Whether every submitted ride run (``ride``) or verification run has finished (without waiting)."""
+        return all(batch.finished for tasks, batch in self.batches if bool(tasks[0].get("ride")) == ride)
 
     def gather(self, display, ride: bool) -> None:
         """Wait for the submitted ride runs (``ride``) or verification runs and record each in the summary

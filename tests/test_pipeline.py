@@ -55,11 +55,18 @@ def _write(tmp_path, text, name="run.toml"):
 
 
 @pytest.fixture(scope="module")
-def quick_run(tmp_path_factory):
+def quick_job(tmp_path_factory):
+    """The quick job (two workers, early start) and its schedule (run_pipeline's timeline)."""
     d = tmp_path_factory.mktemp("run")
     cfg = _write(d, QUICK)
-    doc = run_pipeline(cfg, d / "out", progress=False)
-    return d / "out", doc, cfg
+    events = []
+    doc = run_pipeline(cfg, d / "out", progress=False, timeline=events)
+    return d / "out", doc, cfg, events
+
+
+@pytest.fixture(scope="module")
+def quick_run(quick_job):
+    return quick_job[:3]
 
 
 class _Refs(HTMLParser):
@@ -79,7 +86,8 @@ def test_quick_run_writes_every_output(quick_run):
     schema = json.loads((resources.files("pipeline") / "data" / "summary.schema.json").read_text())
     on_disk = json.loads((out / "summary.json").read_text())
     jsonschema.validate(on_disk, schema)
-    assert set(on_disk["cases"]) == {"qc_linear_random", "qc_nonlinear_damper", "hc_linear", "hc_nonlinear", "hc_roll"}
+    # in the configured order, whatever order they ran in
+    assert list(on_disk["cases"]) == ["qc_linear_random", "qc_nonlinear_damper", "hc_linear", "hc_nonlinear", "hc_roll"]
     assert set(on_disk["verification"]["iso3888_1_dlc"]) == {"initial", "linear optimum", "nonlinear optimum"}
     # the full car ran in the verification's load state (empty by default), the cases in the design state
     assert (on_disk["vehicle"]["load_state"], on_disk["vehicle"]["design_load_state"]) == ("empty", "half")
@@ -230,6 +238,53 @@ def test_rerun_gives_identical_numbers(quick_run, engine_part):
     assert (out2 / "report.html").is_file() and doc2["outputs"]["rrd"]
 
 
+def test_the_schedule_runs_each_set_as_soon_as_its_cases_are_done(quick_job):
+    """With early start the cases run in the order the sets need them (the linear optimum's two cases
+    first, then the nonlinear optimum's, hc_nonlinear before hc_roll, which starts from it), each set's
+    full-car runs are submitted as soon as its cases are done, and every case's figures are drawn by an
+    engine worker after the case (while the next case runs), listed in result.json and the summary once
+    written."""
+    out, doc, _, events = quick_job
+    main = [e for e in events if e["where"] == "main"]
+    cases = [e for e in main if e["what"].startswith("case ")]
+    assert [e["what"][5:] for e in cases] == ["qc_linear_random", "hc_linear", "qc_nonlinear_damper",
+                                               "hc_nonlinear", "hc_roll"]
+    at = {e["what"][5:]: e for e in cases}
+    submits = {e["what"].removeprefix("submit the runs of "): e["start"] for e in main
+               if e["what"].startswith("submit ")}
+    assert list(submits) == ["'initial'", "'linear optimum'", "'nonlinear optimum'"]
+    assert submits["'initial'"] <= at["qc_linear_random"]["start"]
+    assert at["hc_linear"]["end"] <= submits["'linear optimum'"] <= at["qc_nonlinear_damper"]["start"]
+    assert at["hc_roll"]["end"] <= submits["'nonlinear optimum'"]
+    runs = [e for e in events if e["what"].startswith("run ")]
+    assert len(runs) == 3 and all(e["where"].startswith("worker ") for e in runs)
+    drawn = {e["what"][8:]: e for e in events if e["what"].startswith("figures ")}
+    assert set(drawn) == set(at)
+    for name, e in drawn.items():
+        assert e["where"].startswith("worker ") and e["start"] >= at[name]["end"], (name, e)
+        listed = json.loads((out / doc["cases"][name]["result_file"]).read_text())["figures"]
+        assert len(listed) == 5 and [f"cases/{name}/{f}" for f in listed] == doc["cases"][name]["figures"]
+        assert all((out / "cases" / name / f).is_file() for f in listed)
+    # the summary lists the case figures in the configured order of the cases, then the others
+    case_figures = [f for f in doc["outputs"]["figures"] if f.startswith("cases/")]
+    assert case_figures == [f for c in doc["cases"].values() for f in c["figures"]]
+    assert doc["outputs"]["figures"][:len(case_figures)] == case_figures
+
+
+def test_figures_drawn_by_a_worker_are_the_ones_drawn_in_process(quick_job, serial_part):
+    """The quick job's workers drew its case figures from the case and the vehicle (the problem rebuilt,
+    the responses simulated again); the serial part drew those of two of its cases in this process, right
+    after the search: the same PNG files, byte for byte."""
+    out, doc, _, events = quick_job
+    out2, doc2, _ = serial_part
+    assert all(e["where"].startswith("worker ") for e in events if e["what"].startswith("figures "))
+    for name in SERIAL_PART[0]:
+        files = doc["cases"][name]["figures"]
+        assert files == doc2["cases"][name]["figures"] and len(files) == 5
+        for f in files:
+            assert (out / f).read_bytes() == (out2 / f).read_bytes(), f
+
+
 def test_interrupted_run_leaves_readable_outputs(tmp_path):
     cfg = _write(tmp_path, QUICK.replace('landscape_n = 5', 'landscape_n = 30').replace("duration_scale = 0.3",
                                                                                         "duration_scale = 0.6"))
@@ -260,9 +315,16 @@ def test_interrupted_run_leaves_readable_outputs(tmp_path):
     doc = json.loads(summary.read_text())
     assert doc["status"] == "interrupted" and doc["missing"], doc
     assert "report.html" in doc["missing"]
-    for c in doc["cases"].values():  # what was written is complete and readable
-        json.loads((out / c["result_file"]).read_text())
-    assert not list(out.rglob("*.part"))
+    from pipeline.plots import case_figure_stems
+
+    for name, c in doc["cases"].items():  # what was written is complete and readable
+        listed = json.loads((out / c["result_file"]).read_text())["figures"]
+        assert all((out / "cases" / name / f).is_file() for f in listed)
+        # a figure not written (still to draw on a worker) is in 'missing'
+        unlisted = {f"cases/{name}/{stem}.png" for stem in case_figure_stems(name, True).values()} \
+            - {f"cases/{name}/{f}" for f in listed}
+        assert unlisted <= set(doc["missing"]), (name, listed, doc["missing"])
+    assert not list(out.rglob("*.part")) and not list(out.glob("cases/*/*.partial"))
 
 
 @pytest.mark.parametrize("edit, message", [

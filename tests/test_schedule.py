@@ -1,0 +1,87 @@
+"""The schedule of ``suspopt run`` (pipeline.job): the order of the cases, the choice of the next case while
+kernels compile in the background, and the background compile's progress read without waiting. The
+schedule of a whole job (sets submitted as their cases finish, figures on the workers) is checked on the
+quick job in tests/test_pipeline.py."""
+
+import subprocess
+import sys
+import time
+
+from lumped.study.cases import load_case
+from pipeline.config import load_config
+from pipeline.job import _KernelWarmup, _next_case, build_sets, case_order
+
+DEFAULT_ORDER = ["qc_linear_random", "hc_linear", "qc_nonlinear_damper", "hc_nonlinear", "hc_roll", "qc_linear_chirp"]
+
+
+class _Compiling:
+    """A stand-in for the background compile: the kernels of ``models`` are still compiling."""
+
+    def __init__(self, *models):
+        self.models = set(models)
+
+    def pending(self, model):
+        return model in self.models
+
+
+def test_the_cases_run_in_the_order_the_sets_need_them():
+    # the linear optimum's two cases, then the nonlinear optimum's (hc_roll after hc_nonlinear, its
+    # previous), then the chirp case, which feeds no set
+    config = load_config()
+    assert list(config.cases) != DEFAULT_ORDER
+    assert case_order(config) == DEFAULT_ORDER
+
+
+def test_a_case_whose_kernels_compile_lets_a_ready_case_go_first():
+    cases = {n: load_case(n) for n in DEFAULT_ORDER}
+    nothing = _Compiling()
+    assert _next_case(DEFAULT_ORDER, cases, nothing) == "qc_linear_random"
+    # every case's kernels compile (the start of a cold run): the first case waits for its own
+    assert _next_case(DEFAULT_ORDER, cases, _Compiling("quarter", "half")) == "qc_linear_random"
+    # the half car still compiles: the quarter-car cases go first, in the order of preference ...
+    half = _Compiling("half")
+    rest = DEFAULT_ORDER[1:]
+    assert _next_case(rest, cases, half) == "qc_nonlinear_damper"
+    rest = [n for n in rest if n != "qc_nonlinear_damper"]
+    assert _next_case(rest, cases, half) == "qc_linear_chirp"
+    # ... and when only half-car cases remain, the first waits
+    rest = [n for n in rest if n != "qc_linear_chirp"]
+    assert _next_case(rest, cases, half) == "hc_linear"
+    # a case never runs before its previous case
+    assert _next_case(["hc_roll", "hc_nonlinear"], cases, nothing) == "hc_nonlinear"
+
+
+def test_a_set_is_built_as_soon_as_its_cases_are_done():
+    config = load_config()
+    done = {}
+    assert [s.name for s in build_sets(config, done, ready_only=True)] == ["initial", "initial, linearised"]
+    from lumped.vehicle.suspension_set import AxleSetting
+
+    class _Result:
+        axle_setting = AxleSetting()
+
+    for name in ["qc_linear_random", "hc_linear"]:
+        done[name] = _Result()
+    assert [s.name for s in build_sets(config, done, ready_only=True)] == ["initial", "linear optimum",
+                                                                          "initial, linearised"]
+
+
+def test_the_background_compile_is_followed_without_waiting():
+    # a stand-in for the compile process: it reports the quarter car at once and the half car later
+    w = _KernelWarmup([])
+    w.todo = ["quarter", "half"]
+    w.proc = subprocess.Popen([sys.executable, "-c", "import time; print('quarter', flush=True); time.sleep(1.0); "
+                               "print('half', flush=True)"], stdout=subprocess.PIPE, bufsize=0)
+    try:
+        deadline = time.time() + 30
+        while w.pending("quarter") and time.time() < deadline:
+            time.sleep(0.02)
+        assert not w.pending("quarter")
+        t0 = time.perf_counter()
+        assert w.pending("half")  # not done yet, and asking does not wait for it
+        assert time.perf_counter() - t0 < 0.5
+        w.wait("half")
+        assert not w.pending("half")
+    finally:
+        w.close()
+    assert w.proc is None
