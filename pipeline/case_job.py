@@ -172,6 +172,7 @@ def claim_figures(out_dir: str | Path, claim: str) -> bool:
     """
     import os
 
+    Path(out_dir).mkdir(parents=True, exist_ok=True)
     try:
         os.close(os.open(Path(out_dir) / f".{claim}{CLAIM_SUFFIX}", os.O_CREAT | os.O_EXCL | os.O_WRONLY))
     except FileExistsError:

@@ -6,7 +6,10 @@ callback; ctypes can only print "Exception ignored" and hand LLVM a garbage buff
 of a segmentation fault, leaving summary.json at status "running" (observed in the interrupted-run test).
 While a command runs, :func:`deferred_during_jit` installs a SIGINT handler that raises KeyboardInterrupt as
 usual, except when the interrupted frame is inside numba or llvmlite: then it re-sends SIGINT to the process a
-moment later, until the compile has returned and the interrupt can land in our own code.
+moment later, until the compile has returned and the interrupt can land in our own code. The same holds for a
+garbage-collector callback (``gc.callbacks``; the Dask scheduler of a job's local cluster installs one in the
+main process): Python prints an exception raised there as "Exception ignored" and goes on, so an interrupt
+landing in it would be lost and the job would run to its end (observed in the interrupted-run test).
 """
 
 from __future__ import annotations
@@ -34,16 +37,32 @@ def in_jit_compiler(frame: FrameType | None) -> bool:
     return False
 
 
+def in_gc_callback(frame: FrameType | None) -> bool:
+    """Whether ``frame`` or any frame that called it runs a garbage-collector callback (``gc.callbacks``),
+    where an exception is printed and dropped.
+
+    ``frame``: the frame a signal interrupted (None means no frame)."""
+    import gc
+
+    codes = {getattr(getattr(cb, "__func__", cb), "__code__", None) for cb in gc.callbacks}
+    codes.discard(None)
+    while frame is not None and codes:
+        if frame.f_code in codes:
+            return True
+        frame = frame.f_back
+    return False
+
+
 def _redeliver() -> None:
     os.kill(os.getpid(), signal.SIGINT)
 
 
 def handle_sigint(signum: int, frame: FrameType | None) -> None:
     """The SIGINT handler: KeyboardInterrupt, or a re-delivery in :data:`RETRY_DELAY` when ``frame`` is
-    inside the JIT compiler.
+    inside the JIT compiler or a garbage-collector callback.
 
     ``signum``: the signal number (SIGINT); ``frame``: the interrupted frame."""
-    if in_jit_compiler(frame):
+    if in_jit_compiler(frame) or in_gc_callback(frame):
         timer = threading.Timer(RETRY_DELAY, _redeliver)
         timer.daemon = True
         timer.start()

@@ -536,11 +536,11 @@ def _run_stages(config: RunConfig, out: Path, state: _State, display, early_star
         state.doc["cases"][case.name] = _case_entry(result, doc, rel)
         state.doc["cases"] = {n: state.doc["cases"][n] for n in cases if n in state.doc["cases"]}
         _order_figures(state)
+        if later:  # (expected outputs from now on, before the summary shows the case)
+            figures.add(case.name, result, doc, rel, inputs)
         if early_start:  # the sets whose cases are all done: their full-car runs start now
             full_car.submit([s for s in build_sets(config, results, ready_only=True)
                              if s.name not in full_car.submitted])
-        if later:
-            figures.add(case.name, result, doc, rel, inputs)
         figures.poll()
         state.save()
     state.doc["timings_s"]["optimisation"] = time.perf_counter() - t0

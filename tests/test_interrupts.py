@@ -7,7 +7,7 @@ import textwrap
 
 import pytest
 
-from pipeline.interrupts import handle_sigint, in_jit_compiler
+from pipeline.interrupts import handle_sigint, in_gc_callback, in_jit_compiler
 
 
 def _frame_in(module: str):
@@ -23,6 +23,25 @@ def test_frames_of_numba_and_llvmlite_are_recognised():
     assert not in_jit_compiler(_frame_in("lumped.models.kernels"))
     assert not in_jit_compiler(_frame_in("numbat"))
     assert not in_jit_compiler(None)
+
+
+def test_frames_of_a_garbage_collector_callback_are_recognised():
+    # an exception raised in a gc callback is printed and dropped: an interrupt there is deferred
+    import gc
+
+    seen = []
+
+    def callback(phase, info):
+        seen.append(in_gc_callback(sys._getframe()))
+
+    gc.callbacks.append(callback)
+    try:
+        gc.collect()
+    finally:
+        gc.callbacks.remove(callback)
+    assert seen and all(seen)
+    assert not in_gc_callback(_frame_in("pipeline.job"))
+    assert not in_gc_callback(None)
 
 
 def test_outside_the_compiler_the_interrupt_is_immediate():

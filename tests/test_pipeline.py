@@ -241,8 +241,9 @@ def test_rerun_gives_identical_numbers(quick_run, engine_part):
 def test_the_schedule_runs_each_set_as_soon_as_its_cases_are_done(quick_job):
     """With early start the cases run in the order the sets need them (the linear optimum's two cases
     first, then the nonlinear optimum's, hc_nonlinear before hc_roll, which starts from it), each set's
-    full-car runs are submitted as soon as its cases are done, and every case's figures are drawn by an
-    engine worker after the case (while the next case runs), listed in result.json and the summary once
+    full-car runs are submitted as soon as its cases are done, and every case's figures are drawn off the
+    main process's chain of cases: by an engine worker after the case, or by the main process once the
+    cases are done (a figure task no worker had started), listed in result.json and the summary once
     written."""
     out, doc, _, events = quick_job
     main = [e for e in events if e["where"] == "main"]
@@ -261,7 +262,8 @@ def test_the_schedule_runs_each_set_as_soon_as_its_cases_are_done(quick_job):
     drawn = {e["what"][8:]: e for e in events if e["what"].startswith("figures ")}
     assert set(drawn) == set(at)
     for name, e in drawn.items():
-        assert e["where"].startswith("worker ") and e["start"] >= at[name]["end"], (name, e)
+        assert e["start"] >= at[name]["end"], (name, e)
+        assert e["where"].startswith("worker ") or e["start"] >= cases[-1]["end"], (name, e)
         listed = json.loads((out / doc["cases"][name]["result_file"]).read_text())["figures"]
         assert len(listed) == 5 and [f"cases/{name}/{f}" for f in listed] == doc["cases"][name]["figures"]
         assert all((out / "cases" / name / f).is_file() for f in listed)
@@ -271,18 +273,20 @@ def test_the_schedule_runs_each_set_as_soon_as_its_cases_are_done(quick_job):
     assert doc["outputs"]["figures"][:len(case_figures)] == case_figures
 
 
-def test_figures_drawn_by_a_worker_are_the_ones_drawn_in_process(quick_job, serial_part):
-    """The quick job's workers drew its case figures from the case and the vehicle (the problem rebuilt,
-    the responses simulated again); the serial part drew those of two of its cases in this process, right
-    after the search: the same PNG files, byte for byte."""
+def test_figures_drawn_off_the_chain_are_the_ones_drawn_in_place(quick_job, serial_part):
+    """The quick job drew its case figures after the cases (on a worker from the case and the vehicle,
+    the problem rebuilt and the responses simulated again, or in the main process when no worker had
+    started them); the serial part drew those of two of its cases in place, right after the search: the
+    same PNG files, byte for byte, but for the landscape figure, which prints the landscape's wall time.
+    (tests/test_schedule.py compares all five of a worker's with this process's, from the same result.)"""
     out, doc, _, events = quick_job
     out2, doc2, _ = serial_part
-    assert all(e["where"].startswith("worker ") for e in events if e["what"].startswith("figures "))
     for name in SERIAL_PART[0]:
         files = doc["cases"][name]["figures"]
         assert files == doc2["cases"][name]["figures"] and len(files) == 5
         for f in files:
-            assert (out / f).read_bytes() == (out2 / f).read_bytes(), f
+            if not f.endswith("_landscape.png"):
+                assert (out / f).read_bytes() == (out2 / f).read_bytes(), f
 
 
 def test_interrupted_run_leaves_readable_outputs(tmp_path):

@@ -85,3 +85,29 @@ def test_the_background_compile_is_followed_without_waiting():
     finally:
         w.close()
     assert w.proc is None
+
+
+def test_a_workers_case_figures_are_the_ones_drawn_in_process(tmp_path):
+    """A case's figures drawn by an engine worker (pipeline.case_job.figures_task: the result sent without
+    its problem and responses, which the worker rebuilds from the case and the vehicle, on one numba
+    thread, loading the kernels this process cached) are the PNG files this process draws, byte for
+    byte; a second task for the same claim draws nothing."""
+    from dataclasses import replace
+
+    from pipeline.case_job import figures_payload, figures_task, optimise_case
+    from pipeline.engine import Engine
+    from pipeline.job import shorten_case
+
+    case = shorten_case(load_case("hc_nonlinear"), 0.2)
+    case = replace(case, landscape={**case.landscape, "n": 4})
+    result, _, doc = optimise_case(case, tmp_path / "here")
+    payload = figures_payload(result, tmp_path / "there", None, ("png",), claim="test")
+    assert payload["result"].problem is None and payload["result"].optimum_response is None
+    with Engine(workers=1) as engine:
+        [drawn] = engine.submit(figures_task, [payload]).gather()
+        [again] = engine.submit(figures_task, [payload]).gather()
+        assert engine.worker_pids() and engine.timings[0].pid in engine.worker_pids()
+    assert drawn["files"] == doc["figures"] and len(drawn["files"]) == 5
+    for f in drawn["files"]:
+        assert (tmp_path / "there" / f).read_bytes() == (tmp_path / "here" / f).read_bytes(), f
+    assert again == {"claimed_elsewhere": True}
