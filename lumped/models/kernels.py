@@ -636,37 +636,53 @@ _LINEAR_KERNELS: dict = {}
 def linear_states_kernel(nx: int, m: int, ny: int):
     """Compiled RK4-equivalent recurrence for nx states, m inputs and ny extra outputs:
     X[:, k+1] = P X[:, k] + Q [u(k); u(k+1/2); u(k+1)], with Q = [Q0 | Qh | Q1] (nx, 3m), U (m, 2n+1) on
-    the half-step grid, X (nx, n+1); and Y[:, k] = Cy X[:, k] + Dy u(k) + y0 (ny rows). The sizes are
-    compile-time constants of the returned function, so the small loops unroll: measured 0.75 ms instead
-    of 2.0 ms for the half car's 20 s run, and the outputs cost less here than as a numpy product after."""
+    the half-step grid, X (nx, n+1); and Y[:, k] = Cy X[:, k] + Dy u(k) + y0 (ny rows). It takes the
+    transposed matrices PT = P^T (nx, nx), QT = Q^T (3m, nx), CyT = Cy^T (nx, ny), DyT = Dy^T (m, ny)
+    (:func:`integrate_linear` passes them). The sizes are compile-time constants of the returned function,
+    so the small loops unroll: measured 0.75 ms instead of 2.0 ms for the half car's 20 s run, and the
+    outputs cost less here than as a numpy product after.
+
+    Each element is summed in the order of the plain form (a dot product over the columns, the inputs
+    after the states), so the numbers are the same bit for bit; only the loops are turned round, every
+    row's partial sum advanced by one column at a time. With the half car's 8 states that ran in 0.68-0.81
+    of the row-by-row form's time (the quarter car's 4 states: 0.91-0.96), 2026-12-18."""
     key = (nx, m, ny)
     if key not in _LINEAR_KERNELS:
 
         @njit(cache=True)
-        def recurrence(P, Q, Cy, Dy, y0, U, X, Y):
+        def recurrence(PT, QT, CyT, DyT, y0, U, X, Y):
             n = (U.shape[1] - 1) // 2
             x = np.zeros(nx)
             xn = np.empty(nx)
+            yr = np.empty(ny)
             for k in range(n + 1):
                 j = 2 * k
                 for i in range(nx):
                     X[i, k] = x[i]
                 for r in range(ny):
-                    acc = y0[r]
-                    for c in range(nx):
-                        acc += Cy[r, c] * x[c]
-                    for c in range(m):
-                        acc += Dy[r, c] * U[c, j]
-                    Y[r, k] = acc
+                    yr[r] = y0[r]
+                for c in range(nx):
+                    xc = x[c]
+                    for r in range(ny):
+                        yr[r] += CyT[c, r] * xc
+                for c in range(m):
+                    uc = U[c, j]
+                    for r in range(ny):
+                        yr[r] += DyT[c, r] * uc
+                for r in range(ny):
+                    Y[r, k] = yr[r]
                 if k == n:
                     break
                 for i in range(nx):
-                    acc = 0.0
-                    for c in range(nx):
-                        acc += P[i, c] * x[c]
-                    for c in range(m):
-                        acc += Q[i, c] * U[c, j] + Q[i, m + c] * U[c, j + 1] + Q[i, 2 * m + c] * U[c, j + 2]
-                    xn[i] = acc
+                    xn[i] = 0.0
+                for c in range(nx):
+                    xc = x[c]
+                    for i in range(nx):
+                        xn[i] += PT[c, i] * xc
+                for c in range(m):  # each input's three samples grouped as in Q [u(k); u(k+1/2); u(k+1)]
+                    a, b, d = U[c, j], U[c, j + 1], U[c, j + 2]
+                    for i in range(nx):
+                        xn[i] += QT[c, i] * a + QT[m + c, i] * b + QT[2 * m + c, i] * d
                 if not math.isfinite(xn[0]):
                     return k + 1
                 for i in range(nx):

@@ -132,8 +132,8 @@ def integrate_linear(ss: StateSpace, U: np.ndarray, dt: float, model: str, Cy: n
     U = np.ascontiguousarray(U).view()
     U.flags.writeable = False
     bad = kernels.linear_states_kernel(nx, m, Cy.shape[0])(
-        P, np.ascontiguousarray(np.hstack([Q0, Qh, Q1])), np.ascontiguousarray(Cy), np.ascontiguousarray(Dy),
-        np.ascontiguousarray(y0, dtype=float), U, X, Y)
+        np.ascontiguousarray(P.T), np.ascontiguousarray(np.hstack([Q0, Qh, Q1]).T), np.ascontiguousarray(Cy.T),
+        np.ascontiguousarray(Dy.T), np.ascontiguousarray(y0, dtype=float), U, X, Y)
     if bad >= 0:
         raise SimulationError(f"{model} simulation diverged at t = {bad * dt:.4f} s (non-finite state)")
     return X, Y
