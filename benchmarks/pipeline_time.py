@@ -8,7 +8,8 @@ of the runs that need no case optimum, figures drawn in place), and with one ver
 kernel caches (``NUMBA_CACHE_DIR`` for this process, ``SUSPOPT_CACHE_DIR`` for the workers' seed), as the
 first run after an install does. ``--timeline`` prints the schedule of each job (run_pipeline's
 ``timeline``): every case, main-process phase and wait, and every engine task (full-car run, ride run,
-case figures) with the process it ran in, start and end in seconds from the job's start, and each
+case figures) with the process it ran in, start and end in seconds from the job's start and the CPU time
+of its process meanwhile (the main process's includes its engine and scheduler threads), and each
 process's busy and idle time.
 
 Run:  python benchmarks/pipeline_time.py [--cold] [--sequential] [--one-worker] [--repeat N] [--timeline]
@@ -58,10 +59,13 @@ def print_timeline(events: list[dict], wall: float) -> None:
         rows = by_where[where]
         # waits are not work; the main process's own work is what is not a wait
         busy = sum(e["end"] - e["start"] for e in rows if not e["what"].startswith("wait"))
+        cpu = sum(e.get("cpu") or 0.0 for e in rows)
         label = "main process" if where == "main" else where
-        print(f"  {label}: busy {busy:.1f} s of {wall:.1f} s")
+        print(f"  {label}: busy {busy:.1f} s of {wall:.1f} s, CPU {cpu:.1f} s in the spans listed")
         for e in rows:
-            print(f"    {e['start']:6.1f} - {e['end']:6.1f} s  ({e['end'] - e['start']:5.1f} s)  {e['what']}")
+            cpu = f"{e['cpu']:5.1f}" if e.get("cpu") is not None else "    -"
+            span = f"{e['start']:6.1f} - {e['end']:6.1f} s  ({e['end'] - e['start']:5.1f} s, CPU {cpu} s)"
+            print(f"    {span}  {e['what']}")
         if where != "main":
             gaps = [(a["end"], b["start"]) for a, b in zip(rows, rows[1:]) if b["start"] - a["end"] > 0.5]
             first, last = rows[0]["start"], rows[-1]["end"]

@@ -98,18 +98,31 @@ class _State:
         self.previous = previous or {}  # the summary of the earlier run in this folder (resume)
         self.frozen: dict = {}  # final parts of the document, serialised once (pipeline.outputs.dumps_json)
 
-    def event(self, what: str, where: str, start: float, end: float) -> None:
+    def event(self, what: str, where: str, start: float, end: float, cpu: float | None = None) -> None:
         """Note in the timeline (if one is kept) that ``what`` ran in ``where`` ("main", "worker <pid>") from
-        ``start`` to ``end`` (time.time() [s])."""
+        ``start`` to ``end`` (time.time() [s]), using ``cpu`` [s] of its process's CPU time (None: not
+        measured)."""
         if self.timeline is not None:
             self.timeline.append({"what": what, "where": where, "start": start - self.t0_wall,
-                                  "end": end - self.t0_wall})
+                                  "end": end - self.t0_wall, "cpu": cpu})
+
+    @staticmethod
+    def clock() -> tuple[float, float]:
+        """Now, for :meth:`since`: the wall clock (time.time()) and this process's CPU time [s]."""
+        return time.time(), time.process_time()
+
+    def since(self, what: str, mark: tuple[float, float]) -> float:
+        """Note in the timeline that ``what`` ran in this process from ``mark`` (:meth:`clock`) to now;
+        returns its wall time [s]."""
+        end = time.time()
+        self.event(what, "main", mark[0], end, time.process_time() - mark[1])
+        return end - mark[0]
 
     def task_event(self, what: str, timing) -> None:
         """Note an engine task ``what`` in the timeline from its :class:`pipeline.engine.TaskTiming`."""
         if timing is not None:
             self.event(what, f"worker {timing.pid}" if timing.pid != os.getpid() else "main", timing.start,
-                       timing.end)
+                       timing.end, timing.cpu)
 
     def expect(self, *paths: str):
         self.expected.extend(paths)
@@ -493,11 +506,11 @@ def _run_stages(config: RunConfig, out: Path, state: _State, display, early_star
         remaining.remove(case.name)
         if kernels.pending(case.model):  # the figures of the cases so far are drawn while the kernels compile
             figures.draw_here()
-        t_wait = time.time()
-        kernels.wait(case.model)
-        if time.time() - t_wait > 0.05:
-            state.event(f"wait for the {case.model} car's kernels", "main", t_wait, time.time())
-        t_case = time.time()
+        if kernels.pending(case.model):
+            t_wait = state.clock()
+            kernels.wait(case.model)
+            state.since(f"wait for the {case.model} car's kernels", t_wait)
+        t_case = state.clock()
         previous = case_name(case.previous) if case.previous else None
         prev = results.get(previous) if previous else None
         rel = f"cases/{names['cases'][case.name]}"
@@ -528,7 +541,7 @@ def _run_stages(config: RunConfig, out: Path, state: _State, display, early_star
             for f in [f"{rel}/result.json"] + [f"{rel}/{f}" for f in doc["figures"]]:
                 state.add_file(f, inputs)
         results[case.name] = result
-        state.event(f"case {case.name}", "main", t_case, time.time())
+        state.since(f"case {case.name}", t_case)
         # the phases of the cases, summed (set-up including the first compile of the kernels a case needs,
         # landscape, search, figures): where a run's time goes
         _add_case_timings(state, result)
@@ -541,6 +554,7 @@ def _run_stages(config: RunConfig, out: Path, state: _State, display, early_star
         if early_start:  # the sets whose cases are all done: their full-car runs start now
             full_car.submit([s for s in build_sets(config, results, ready_only=True)
                              if s.name not in full_car.submitted])
+        figures.send()  # after the runs: an idle worker takes a run first
         figures.poll()
         state.save()
     state.doc["timings_s"]["optimisation"] = time.perf_counter() - t0
@@ -561,9 +575,9 @@ def _run_stages(config: RunConfig, out: Path, state: _State, display, early_star
         pass
     full_car.gather(display, ride=True)
     if config.ride and sets:
-        t_cf = time.time()
+        t_cf = state.clock()
         _cross_fidelity(config, out, state, display, sets, vehicle, full_car)
-        state.event("cross-fidelity comparison", "main", t_cf, time.time())
+        state.since("cross-fidelity comparison", t_cf)
     while not full_car.finished(ride=False) and figures.steal_one():
         pass
     full_car.gather(display, ride=False)
@@ -580,7 +594,7 @@ def _run_stages(config: RunConfig, out: Path, state: _State, display, early_star
     state.save()
     # 4. recordings, figures, report
     t0 = time.perf_counter()
-    t_out = time.time()
+    t_out = state.clock()
     records = {}
     outputs_inputs = _digest([state.doc["files"].get(_mcap_rel(names, m, s.name), {}).get("sha256")
                               for m in config.manoeuvres for s in sets], code)
@@ -615,10 +629,9 @@ def _run_stages(config: RunConfig, out: Path, state: _State, display, early_star
         state.save()
     while figures.steal_one():  # the report shows them
         pass
-    t_wait = time.time()
+    t_wait = state.clock()
     figures.gather()
-    state.doc["timings_s"]["case_figures_wait"] = time.time() - t_wait
-    state.event("wait for the case figures", "main", t_wait, time.time())
+    state.doc["timings_s"]["case_figures_wait"] = state.since("wait for the case figures", t_wait)
     if config.report:
         from pipeline.report import write_report
 
@@ -627,7 +640,7 @@ def _run_stages(config: RunConfig, out: Path, state: _State, display, early_star
         state.doc["outputs"]["report"] = "report.html"
         state.add_file("report.html", outputs_inputs)
     state.doc["timings_s"]["outputs"] = time.perf_counter() - t0
-    state.event("outputs (recordings, verification figures, report)", "main", t_out, time.time())
+    state.since("outputs (recordings, verification figures, report)", t_out)
 
 
 class _CaseFigures:
@@ -652,11 +665,13 @@ class _CaseFigures:
         self.engine = engine if engine is not None and engine.scheduler is None and engine.workers >= 2 else None
         self.here: list[tuple] = []  # (name, result, result document, folder, inputs digest) to draw here
         self.tasks: list[tuple] = []  # (batch, the same) on the workers, not recorded yet
+        self.to_send: list[tuple] = []  # (payload, the same) for the workers, not sent yet (send)
         self.claim = f"{os.getpid()}-{time.time_ns()}"  # this job's claims (pipeline.case_job.claim_figures)
 
     def add(self, name: str, result: CaseResult, doc: dict, rel: str, inputs: str) -> None:
         """Draw the figures of case ``name`` (its ``result`` and result document ``doc``, in folder ``rel`` of
-        the output, made from ``inputs``): on a worker if the engine runs, else later in this process."""
+        the output, made from ``inputs``): on a worker if the engine runs (sent by :meth:`send`), else
+        later in this process."""
         from pipeline.plots import case_figure_stems
 
         formats = _formats(self.config)
@@ -666,10 +681,18 @@ class _CaseFigures:
         if self.engine is None or not self.engine.started:
             self.here.append(item)
             return
-        from pipeline.case_job import figures_payload, figures_task
+        from pipeline.case_job import figures_payload
 
-        payload = figures_payload(result, self.out / rel, self.config.vehicle or None, formats, self.claim)
-        self.tasks.append((self.engine.submit(figures_task, [payload], priority=self.PRIORITY), item))
+        self.to_send.append((figures_payload(result, self.out / rel, self.config.vehicle or None, formats,
+                                             self.claim), item))
+
+    def send(self) -> None:
+        """Submit the figure tasks added since the last call to the workers."""
+        from pipeline.case_job import figures_task
+
+        for payload, item in self.to_send:
+            self.tasks.append((self.engine.submit(figures_task, [payload], priority=self.PRIORITY), item))
+        self.to_send.clear()
 
     def steal_one(self) -> bool:
         """Draw here the figures of the first case whose figures no worker has started (this process would
@@ -693,6 +716,7 @@ class _CaseFigures:
 
     def gather(self) -> None:
         """Wait for the figures still drawn on the workers and record them."""
+        self.send()
         for batch, item in self.tasks:
             batch.gather(lambda i, res, item=item, batch=batch: self._record(item, res, batch.timings.get(i)))
         self.tasks = []
@@ -716,9 +740,9 @@ class _CaseFigures:
         from pipeline.case_job import write_case_figures
 
         name, result, doc, rel, inputs = item
-        t0 = time.time()
+        mark = self.state.clock()
         files = write_case_figures(result, self.out / rel, doc, formats=_formats(self.config))
-        self.state.event(f"figures {name}", "main", t0, time.time())
+        self.state.since(f"figures {name}", mark)
         _record_case_figures(self.state, name, result, rel, inputs, files)
 
     def draw_here(self) -> None:
@@ -773,6 +797,10 @@ class _FullCarRuns:
     each reused instead when the earlier run in the folder recorded it from the same inputs and code.
     A local cluster of ``config.workers`` processes (one worker, or a single run: in this process), or the
     cluster at ``config.scheduler``."""
+
+    # Dask priority of the ride runs: the comparison the main process makes right after the cases needs
+    # them all, the verification runs only come after it (and the case figures, at -1, at the end)
+    RIDE_PRIORITY = 1
 
     def __init__(self, config: RunConfig, out: Path, state: _State, vehicle, vehicle_digest: str, code: str):
         from pipeline.engine import Engine
@@ -842,9 +870,9 @@ class _FullCarRuns:
         if (tasks or rides or start) and (config.manoeuvres or config.ride):
             self.engine.start_in_background()
         (self.out / "verification").mkdir(exist_ok=True)
-        for batch in (rides, tasks):  # the ride runs first (see _run_stages)
+        for batch, priority in ((rides, self.RIDE_PRIORITY), (tasks, 0)):
             if batch:
-                self.batches.append((batch, self.engine.submit(_verify_task, batch)))
+                self.batches.append((batch, self.engine.submit(_verify_task, batch, priority=priority)))
         state.save()
 
     def finished(self, ride: bool) -> bool:
@@ -857,7 +885,7 @@ class _FullCarRuns:
         if self.bar is None and self.batches:
             self.bar = display.bar("full-car runs", total=sum(len(t) for t, _ in self.batches))
         t0 = time.perf_counter()
-        t_wall = time.time()
+        mark = self.state.clock()
         todo = [b for b in self.batches if bool(b[0][0].get("ride")) == ride]
         self.batches = [b for b in self.batches if bool(b[0][0].get("ride")) != ride]
         for tasks, batch in todo:
@@ -866,7 +894,7 @@ class _FullCarRuns:
             self.gathered += len(tasks)
         self.waited += time.perf_counter() - t0
         if todo:
-            self.state.event(f"wait for the {'ride' if ride else 'verification'} runs", "main", t_wall, time.time())
+            self.state.since(f"wait for the {'ride' if ride else 'verification'} runs", mark)
         if self.bar is not None and not self.batches:
             self.bar.done(f"{self.gathered} full-car runs")
             self.bar = None
