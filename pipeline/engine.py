@@ -305,6 +305,22 @@ def _run_task(fn: Callable, payload, index: int, shared=None) -> dict:
 # ------------------------------------------------------------------------------------------------------
 # the engine
 
+def _renice(pids: list[int], nice: int) -> None:
+    """Give every thread of the processes ``pids`` the niceness ``nice`` (Linux sets it per thread; threads
+    started later inherit their starter's). Where that cannot be done (not Linux, not allowed) the workers
+    keep the caller's priority."""
+    for pid in pids:
+        try:
+            tids = [int(t) for t in os.listdir(f"/proc/{pid}/task")]
+        except OSError:
+            tids = [pid]
+        for tid in tids:
+            try:
+                os.setpriority(os.PRIO_PROCESS, tid, nice)
+            except (OSError, AttributeError):
+                pass
+
+
 class Engine:
     """``with Engine(scheduler=None, workers=None) as engine: results = engine.map(fn, payloads)``.
 
@@ -314,16 +330,20 @@ class Engine:
         calling process one after the other). Ignored with ``scheduler``.
     warm: the job's warm-up function ("module:function") run once in every worker before its first task.
     connect_timeout: how long to try to reach the scheduler [s].
+    nice: the OS scheduling niceness the local cluster's workers take after their warm-up (0: as the
+        calling process; 10: they get the cores the calling process leaves, for a caller whose own work is
+        the job's critical path, as ``suspopt run``'s cases are).
     """
 
     def __init__(self, scheduler: str | None = None, workers: int | None = None, warm: str | None = None,
-                 connect_timeout: float = CONNECT_TIMEOUT):
+                 connect_timeout: float = CONNECT_TIMEOUT, nice: int = 0):
         if workers is not None and (isinstance(workers, bool) or not isinstance(workers, int) or workers < 0):
             raise ValueError(f"workers must be a whole number >= 0 (0: in this process), got {workers!r}")
         self.scheduler = scheduler or None
         self.workers = cores() if workers is None else workers
         self.warm = warm
         self.connect_timeout = float(connect_timeout)
+        self.nice = int(nice)
         self.client = None
         self.cluster = None
         self.timings: list[TaskTiming] = []
@@ -414,6 +434,8 @@ class Engine:
             self.close()
             raise EngineError(f"the workers of {where} could not be set up ({type(e).__name__}: {e}); "
                               "every worker needs the same suspopt installed") from None
+        if self.nice and self.cluster is not None:
+            _renice(self.worker_pids(), self.nice)
 
     def close(self) -> None:
         if self._starter is not None:  # a start still under way: let it finish, then stop what it started

@@ -801,6 +801,7 @@ class _FullCarRuns:
     # Dask priority of the ride runs: the comparison the main process makes right after the cases needs
     # them all, the verification runs only come after it (and the case figures, at -1, at the end)
     RIDE_PRIORITY = 1
+    WORKER_NICE = 10
 
     def __init__(self, config: RunConfig, out: Path, state: _State, vehicle, vehicle_digest: str, code: str):
         from pipeline.engine import Engine
@@ -809,8 +810,11 @@ class _FullCarRuns:
         self.load_states = list(vehicle.load_states) or [vehicle.load_state]
         planned = len(config.sets) * (len(config.manoeuvres) + len(config.ride) * len(self.load_states))
         local = 0 if config.workers <= 1 or planned <= 1 else min(config.workers, planned)
+        # the local workers at a lower OS priority (niceness 10): the main process's cases, then its
+        # comparison and outputs, are the job's critical path, and the workers' runs and figures take the
+        # cores it leaves (a landscape uses both; the searches, set-ups and outputs one)
         self.engine = Engine(scheduler=config.scheduler or None, workers=local,
-                             warm="pipeline.series:warm" if local else None)
+                             warm="pipeline.series:warm" if local else None, nice=self.WORKER_NICE)
         self.submitted: set[str] = set()
         self.batches: list[tuple[list[dict], object]] = []
         self.ride_files: dict[tuple[str, str, str], str] = {}

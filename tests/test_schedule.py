@@ -14,6 +14,13 @@ from pipeline.job import _KernelWarmup, _next_case, build_sets, case_order
 DEFAULT_ORDER = ["qc_linear_random", "hc_linear", "qc_nonlinear_damper", "hc_nonlinear", "hc_roll", "qc_linear_chirp"]
 
 
+def _niceness(_):
+    """The OS niceness of the thread running this (an engine task)."""
+    import os
+
+    return os.getpriority(os.PRIO_PROCESS, 0)
+
+
 class _Compiling:
     """A stand-in for the background compile: the kernels of ``models`` are still compiling."""
 
@@ -91,7 +98,8 @@ def test_a_workers_case_figures_are_the_ones_drawn_in_process(tmp_path):
     """A case's figures drawn by an engine worker (pipeline.case_job.figures_task: the result sent without
     its problem and responses, which the worker rebuilds from the case and the vehicle, on one numba
     thread, loading the kernels this process cached) are the PNG files this process draws, byte for
-    byte; a second task for the same claim draws nothing."""
+    byte; a second task for the same claim draws nothing. The worker runs at the niceness the engine
+    was given."""
     from dataclasses import replace
 
     from pipeline.case_job import figures_payload, figures_task, optimise_case
@@ -103,10 +111,12 @@ def test_a_workers_case_figures_are_the_ones_drawn_in_process(tmp_path):
     result, _, doc = optimise_case(case, tmp_path / "here")
     payload = figures_payload(result, tmp_path / "there", None, ("png",), claim="test")
     assert payload["result"].problem is None and payload["result"].optimum_response is None
-    with Engine(workers=1) as engine:
+    with Engine(workers=1, nice=10) as engine:
         [drawn] = engine.submit(figures_task, [payload]).gather()
         [again] = engine.submit(figures_task, [payload]).gather()
         assert engine.worker_pids() and engine.timings[0].pid in engine.worker_pids()
+        # the worker runs its tasks at the niceness asked for (suspopt run's: below its main process)
+        assert engine.map(_niceness, [None]) == [10]
     assert drawn["files"] == doc["figures"] and len(drawn["files"]) == 5
     for f in drawn["files"]:
         assert (tmp_path / "there" / f).read_bytes() == (tmp_path / "here" / f).read_bytes(), f
