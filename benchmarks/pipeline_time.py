@@ -12,7 +12,11 @@ case figures) with the process it ran in, start and end in seconds from the job'
 of its process meanwhile (the main process's includes its engine and scheduler threads), and each
 process's busy and idle time.
 
+``--worker-nice N`` runs the job's local workers at niceness N instead of the job's 10 (0: the main
+process's priority), to compare the two on a given machine (not with ``--cold``).
+
 Run:  python benchmarks/pipeline_time.py [--cold] [--sequential] [--one-worker] [--repeat N] [--timeline]
+      [--worker-nice N]
 """
 
 from __future__ import annotations
@@ -124,7 +128,13 @@ def main():
     ap.add_argument("--one-worker", action="store_true", help="also the job with one verification worker")
     ap.add_argument("--repeat", type=int, default=1, help="runs of each variant")
     ap.add_argument("--timeline", action="store_true", help="print each job's schedule")
+    ap.add_argument("--worker-nice", type=int, default=None,
+                    help="the niceness of the job's local workers (default: the job's, 10)")
     args = ap.parse_args()
+    if args.worker_nice is not None:
+        from pipeline.job import _FullCarRuns
+
+        _FullCarRuns.WORKER_NICE = args.worker_nice
     if args.cold:
         cold(args)
         return
