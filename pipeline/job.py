@@ -492,10 +492,11 @@ def _run_stages(config: RunConfig, out: Path, state: _State, display, early_star
     t0 = time.perf_counter()
     results: dict[str, CaseResult] = {}
     case_inputs: dict[str, str] = {}
-    cases = {}
+    cases, stems = {}, {}  # by case name: the case as the job runs it, its folder's name
     for entry in config.cases:
         case = shorten_case(load_case(entry), config.duration_scale)
         cases[case.name] = replace(case, landscape={**case.landscape, "n": config.landscape_n})
+        stems[case.name] = names["cases"][entry]
     figures = _CaseFigures(config, out, state, display, full_car if early_start else None)
     full_car.on_record = figures.poll
     cases_bar = display.bar("optimisation cases", total=len(config.cases))
@@ -513,7 +514,7 @@ def _run_stages(config: RunConfig, out: Path, state: _State, display, early_star
         t_case = state.clock()
         previous = case_name(case.previous) if case.previous else None
         prev = results.get(previous) if previous else None
-        rel = f"cases/{names['cases'][case.name]}"
+        rel = f"cases/{stems[case.name]}"
         inputs = _digest(dataclasses.asdict(replace(case, source="")), vehicle_digest, code, config.method,
                          config.landscape, config.figures, case_inputs.get(previous), *(["svg"] if config.svg else []))
         case_inputs[case.name] = inputs
