@@ -1,6 +1,6 @@
 """The lumped kernels' warm-up (lumped.models.warm_kernels.warm) and the job's background compile of them
-(pipeline.job._KernelWarmup), and the Dask workers' cache seeded from the caches beside the sources
-(pipeline.engine._copy_source_caches)."""
+(pipeline.job._KernelWarmup), the Dask workers' cache seeded from the caches beside the sources
+(pipeline.engine._copy_source_caches), and the RK4 loops' code not depending on which compiled first."""
 
 import os
 import subprocess
@@ -54,3 +54,30 @@ def test_a_workers_cache_is_seeded_from_the_caches_beside_the_sources(tmp_path):
     assert _python(probe, str(worker)).split() == ["True"]
     _copy_source_caches(worker)  # what the worker's cache holds fresh is kept as it is
     assert {f: f.stat().st_ino for f in worker.rglob("*") if f.is_file()} == copied  # not replaced
+
+
+def test_the_stops_stay_out_of_line_whichever_loop_compiles_first(tmp_path):
+    # numba's forceinline is inherited by a helper compiled inside an LLVM-inlined look-up, and both loops
+    # call such look-ups; the stops' helper sets it False, so the loop compiled second does not inline the
+    # stops compiled inside the first (inlined, they made the half car's loop 23 % slower when the quarter
+    # car's compiled first, the job's warm-up order)
+    code = """
+import sys
+import numpy as np
+from lumped.excitation import inputs
+from lumped.models import half_car, kernels, quarter_car
+from lumped.vehicle.description import load_vehicle
+v = load_vehicle()
+road = inputs.sine(0.01, 2.0, 0.05, 1e-3)
+runs = {"quarter": lambda: quarter_car.simulate(quarter_car.QuarterCarParams.from_vehicle(v, "nonlinear",
+                                                                                         "nonlinear"), road),
+        "half": lambda: half_car.simulate(half_car.HalfCarParams.from_vehicle(v, "nonlinear", "nonlinear"),
+                                          road, road)}
+for model in sys.argv[1:]:
+    runs[model]()
+for loop in (kernels.quarter_car_rk4, kernels.half_car_rk4):
+    llvm = loop.inspect_llvm(loop.signatures[0])
+    print(sum("call" in ln and "_stop_force" in ln for ln in llvm.splitlines()))
+"""
+    calls = _python(["-c", code, "quarter", "half"], str(tmp_path / "numba")).split()
+    assert len(calls) == 2 and all(int(c) > 0 for c in calls), calls

@@ -192,7 +192,7 @@ def _at(typingctx, buf, i):
     return buf.dtype(buf, i), codegen
 
 
-@njit(cache=True, inline="never", _nrt=False)
+@njit(cache=True, inline="never", forceinline=False, _nrt=False)
 def _bisect(buf, xs, n, x):
     """(cell, local coordinate) of x in the non-uniform abscissa buf[xs : xs + n], x strictly inside it.
     Out of line: its inlined copies made the cold compile of the kernels 1.5x longer (half car 33 -> 21 s,
@@ -266,7 +266,7 @@ def packed_force(buf, off, x):
     return (_at(buf, c) + t * _at(buf, c + 1)) + (t * t) * (_at(buf, c + 2) + t * _at(buf, c + 3))
 
 
-@njit(cache=True, inline="never", _nrt=False, fastmath=False)
+@njit(cache=True, inline="never", forceinline=False, _nrt=False, fastmath=False)
 def _stop_force(buf, off, x):
     """Out-of-line evaluation for the rarely engaged stops (keeps the RK4 loop body small). Its flags are
     given (no FMA contraction): inherited, they were those of the first kernel that compiled it in a
@@ -302,13 +302,15 @@ def leg_forces(leg, lay, travel, velocity):
     return e, packed_force(leg, lay[4], velocity)
 
 
-# The quarter car's loop inlines the look-ups in LLVM (``forceinline``: compiled once, then marked
-# alwaysinline) instead of with numba's own inliner (``inline="always"``), which rebuilds and copies the
-# callee's numba IR at every call site: with its nine copies the quarter car's loop took 10-11 CPU-seconds
-# to compile, now about 1.5. An LLVM-inlined function keeps its own floating-point flags, so these forms
-# have the loop's FMA contraction; the outputs are bit-identical to the numba-inlined form. The half car
-# keeps numba's inliner: inlined by LLVM (four arrangements tried) its loop ran 9-35 % slower, LLVM having
-# duplicated the code after each look-up (docs/performance.md).
+# The RK4 loops inline the look-ups in LLVM (``forceinline``: compiled once, then marked alwaysinline)
+# instead of with numba's own inliner (``inline="always"``), which rebuilds and copies the callee's numba IR
+# at every call site and whose passes grow with the copies: with the look-ups numba-inlined the quarter
+# car's loop (nine copies) took 10-11 CPU-seconds to compile and the half car's (seventeen) 27-32, now about
+# 1.5 and 2. An LLVM-inlined function keeps its own floating-point flags, so these forms have the loops' FMA
+# contraction; the outputs are bit-identical to the numba-inlined forms. ``forceinline`` is inherited by
+# what a function compiles inside it when that sets none, so the out-of-line helpers above set it False:
+# inherited, the stops were inlined into whichever loop compiled them first, and the half car's loop ran
+# 23 % slower for it (docs/performance.md).
 
 
 def _fma_form(fn, name: str, **calls):
@@ -472,10 +474,11 @@ def quarter_car_rk4(leg, qp, dt, zr, zrd, x0, out):
 # hp = [m_s, I_s, m_u, I_u, k_t, c_t, liftoff, y_spring, y_damper, y_tyre, k_arb, travel0, d0]
 # (y_* are half-tracks [m]; phi positive lifts the left side).
 
-@njit(cache=True, inline="always")
+@njit(cache=True, forceinline=True, _nrt=False, fastmath={"contract"})
 def _hc_acc(leg, lay, c, fs0, zs, ps, zu, pu, vzs, vps, vzu, vpu, zl, zld, zrr, zrrd):
     """Accelerations and forces of the half car; c = (1/m_s, 1/I_s, 1/m_u, 1/I_u, k_t, c_t, liftoff, y_s,
-    y_d, y_t, k_arb, travel0, tyre deflection0) (reciprocal inertias: multiplies are cheaper than divides)."""
+    y_d, y_t, k_arb, travel0, tyre deflection0) (reciprocal inertias: multiplies are cheaper than divides).
+    Inlined by LLVM (above), as are the look-ups it calls."""
     ims, iIs, imu, iIu, kt, ct, lift, ys, yd, yt, karb, s0, d0 = c
     # travel at the spring seats and velocity at the damper mounts (eq. 9-10), compression positive
     sL = s0 + (zu + ys * pu) - (zs + ys * ps)
@@ -483,8 +486,8 @@ def _hc_acc(leg, lay, c, fs0, zs, ps, zu, pu, vzs, vps, vzu, vpu, zl, zld, zrr, 
     wL = (vzu + yd * vpu) - (vzs + yd * vps)
     wR = (vzu - yd * vpu) - (vzs - yd * vps)
     farb = karb * (sL - sR)
-    eL, dL = leg_forces(leg, lay, sL, wL)
-    eR, dR = leg_forces(leg, lay, sR, wR)
+    eL, dL = _leg_forces_fma(leg, lay, sL, wL)
+    eR, dR = _leg_forces_fma(leg, lay, sR, wR)
     eL += farb
     eR -= farb
     # tyres (eq. 11-12) at the wheel track
@@ -522,7 +525,7 @@ def half_car_rk4(leg, hp, dt, zl, zld, zrr, zrrd, x0, out):
     lay = leg_layout(leg)
     c = (1.0 / hp[0], 1.0 / hp[1], 1.0 / hp[2], 1.0 / hp[3], hp[4], hp[5], hp[6] != 0.0, hp[7], hp[8], hp[9], hp[10],
          hp[11], hp[12])
-    fs0 = leg_forces(leg, lay, hp[11], 0.0)[0]
+    fs0 = _leg_forces_fma(leg, lay, hp[11], 0.0)[0]
     n = (zl.size - 1) // 2
     z0, z1, z2, z3, v0, v1, v2, v3 = x0[0], x0[1], x0[2], x0[3], x0[4], x0[5], x0[6], x0[7]
     h = 0.5 * dt
