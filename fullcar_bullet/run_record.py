@@ -9,7 +9,7 @@ y left, z up, right-handed). Quaternions are (x, y, z, w) as in pybullet, Foxglo
 ordered FL, FR, RL, RR everywhere.
 
 Streaming: the simulation calls ``recorder.begin(header)`` once, ``recorder.append(block)`` every block of
-samples (about every 0.25 s of simulated time, a ride's 500 Hz samples two blocks every 0.5 s, so an
+samples (about every 0.5 s of simulated time, a ride's 500 Hz samples one block every 0.5 s, so an
 interrupted run loses at most that much before the recorder's own flushing), and ``recorder.end(record)``
 when the run finishes -- also after an exception, with ``record.summary["completed"] = False`` and the
 error text in ``record.summary["error"]``.

@@ -369,7 +369,7 @@ def _run_combined(ctx: _Context) -> RunRecord:
 
 
 CONTROL_DT = 0.01  # s: the ride's driver and speed controller update rate
-TAKE_BLOCKS = 2  # the ride's samples are taken every two record blocks (0.5 s at 500 Hz)
+TAKE_BLOCKS = 1  # the ride's samples are taken every record block (0.5 s at 500 Hz)
 
 
 def ride_road(m: Manoeuvre, vehicle: Vehicle, seed: int | None = None):

@@ -1,7 +1,7 @@
 """Turning the simulation's samples into the run record of :mod:`fullcar_bullet.run_record`.
 
 A :class:`Session` collects one sample per ``sample_dt``, hands a :class:`~fullcar_bullet.run_record.RecordBlock`
-to the recorder about every 0.25 s of simulated time, and builds the :class:`~fullcar_bullet.run_record.RunRecord`
+to the recorder about every 0.5 s of simulated time, and builds the :class:`~fullcar_bullet.run_record.RunRecord`
 at the end -- also when the run fails, with ``completed = False`` and the error text (record.py's contract).
 """
 
@@ -14,7 +14,7 @@ import numpy as np
 from fullcar_bullet.run_record import SIGNALS, RecordBlock, RunHeader, RunRecord
 from lumped.evaluation.handling import sideslip_angle
 
-BLOCK_DURATION = 0.25  # s of simulated time per block
+BLOCK_DURATION = 0.5  # s of simulated time per block
 # signals this package adds to record.SIGNALS: name -> (unit, shape)
 EXTRA_SIGNALS: dict[str, tuple[str, tuple[int, ...]]] = {
     "wheel_clearance": ("m", (4,)),   # lowest tyre point above the road (negative: tyre deflected)

@@ -79,12 +79,12 @@ def test_signals_are_physically_consistent(dlc, vehicle):
         (record.t >= record.summary["metrics_window_start"]) & (record.t <= record.summary["metrics_window_end"])])))
 
 
-def test_recorder_gets_blocks_every_quarter_second(dlc):
+def test_recorder_gets_blocks_every_half_second(dlc):
     record, rec = dlc
     assert rec.calls[0] == "begin" and rec.calls[-1] == "end" and rec.calls.count("end") == 1
     assert rec.header is record.header and rec.record is record
     lengths = [b.t[-1] - b.t[0] + record.header.sample_dt for b in rec.blocks[:-1]]
-    assert np.allclose(lengths, 0.25)
+    assert np.allclose(lengths, 0.5)
     assert np.array_equal(np.concatenate([b.t for b in rec.blocks]), record.t)
 
 
