@@ -242,11 +242,25 @@ def test_paper_figures_name_every_shipped_case():
 
 
 @pytest.mark.parametrize("which", ["qc_linear", "hc_roll"])
-def test_case_figures_are_written(which, request, tmp_path):
+def test_case_figures_are_written_whole_inside_their_canvas(which, request, tmp_path, monkeypatch):
+    # every figure of a case is written, in each format; and, as the figures are written with their layout
+    # computed once and no tight bounding box (which used to grow the canvas round anything sticking out),
+    # whatever a figure draws must lie inside its canvas: checked on the figures case_figures itself writes
+    from PIL import Image
+
     from pipeline import plots
 
     res = request.getfixturevalue(which)
     land = cases.landscape(res, n=6)
+    written = []
+    save = plots._save
+
+    def keep(fig, stem, formats):
+        paths = save(fig, stem, formats)
+        written.append((fig, paths))
+        return paths
+
+    monkeypatch.setattr(plots, "_save", keep)
     paths = plots.case_figures(res, tmp_path / "figs", landscape=land)
     kinds = ("convergence", "landscape", "characteristics", "time_histories", "bode")
     expected = {f"{res.case.name}_{k}.{ext}" for k in kinds for ext in ("png", "svg")}
@@ -258,6 +272,14 @@ def test_case_figures_are_written(which, request, tmp_path):
             assert data[:8] == b"\x89PNG\r\n\x1a\n"
         else:
             assert b"<svg" in data[:2000]
+    assert len(written) == len(kinds)
+    for fig, fig_paths in written:
+        box = fig.get_tightbbox(fig.canvas.get_renderer())  # inches, everything drawn
+        w, h = fig.get_size_inches()
+        tol = 1.0 / fig.dpi
+        assert box.x0 >= -tol and box.y0 >= -tol and box.x1 <= w + tol and box.y1 <= h + tol, (fig_paths, box, (w, h))
+        (png,) = [p for p in fig_paths if p.suffix == ".png"]
+        assert Image.open(png).size == fig.canvas.get_width_height(physical=True)  # the figure's own size
     if which == "qc_linear":
         # without a landscape there is no landscape figure; one format only. Which figures and formats are
         # written is decided by case_figures alone, whatever the model, so one of the two cases checks it
@@ -279,30 +301,6 @@ def test_only_the_plotting_module_imports_matplotlib():
     code = ("import sys, lumped.study.inspection, lumped.study.cases; "
             "assert 'matplotlib' not in sys.modules; import pipeline.plots; assert 'matplotlib' in sys.modules")
     subprocess.run([sys.executable, "-c", code], check=True, cwd=Path(__file__).resolve().parents[1])
-
-
-@pytest.mark.parametrize("which", ["qc_linear", "hc_roll"])
-def test_no_figure_text_falls_outside_the_written_canvas(which, request, tmp_path):
-    # the figures are written with their layout computed once and no tight bounding box (which used to grow
-    # the canvas round anything sticking out): whatever a figure draws must lie inside its canvas
-    from pipeline import plots
-
-    res = request.getfixturevalue(which)
-    builders = {"convergence": lambda: plots.convergence_figure(res),
-                "landscape": lambda: plots.landscape_figure(res, cases.landscape(res, n=6)),
-                "characteristics": lambda: plots.characteristics_figure(res),
-                "time_histories": lambda: plots.time_histories_figure(res),
-                "bode": lambda: plots.bode_figure(res)}
-    for kind, build in builders.items():
-        fig = build()
-        (path,) = plots._save(fig, tmp_path / kind, ("png",))
-        box = fig.get_tightbbox(fig.canvas.get_renderer())  # inches, everything drawn
-        w, h = fig.get_size_inches()
-        tol = 1.0 / fig.dpi
-        assert box.x0 >= -tol and box.y0 >= -tol and box.x1 <= w + tol and box.y1 <= h + tol, (kind, box, (w, h))
-        from PIL import Image
-
-        assert Image.open(path).size == fig.canvas.get_width_height(physical=True)  # the figure's own size
 
 
 def test_minor_ticks_of_log_axes_are_drawn_where_and_as_matplotlib_draws_them(tmp_path):
