@@ -195,8 +195,8 @@ def _at(typingctx, buf, i):
 @njit(cache=True, inline="never", forceinline=False, _nrt=False)
 def _bisect(buf, xs, n, x):
     """(cell, local coordinate) of x in the non-uniform abscissa buf[xs : xs + n], x strictly inside it.
-    Out of line: its inlined copies made the cold compile of the kernels 1.5x longer (half car 33 -> 21 s,
-    quarter car 12.6 -> 8.7 s); it serves only non-uniform tables."""
+    Out of line (it serves only non-uniform tables): inlined, its copies made the cold compile of the
+    kernels 1.5x longer. ``forceinline=False`` keeps LLVM from inlining it either (see ``_stop_force``)."""
     lo = 0
     hi = n - 1
     while hi - lo > 1:  # bisection: buf[xs + lo] <= x < buf[xs + hi]
@@ -269,8 +269,10 @@ def packed_force(buf, off, x):
 @njit(cache=True, inline="never", forceinline=False, _nrt=False, fastmath=False)
 def _stop_force(buf, off, x):
     """Out-of-line evaluation for the rarely engaged stops (keeps the RK4 loop body small). Its flags are
-    given (no FMA contraction): inherited, they were those of the first kernel that compiled it in a
-    process, so the stops' last bits depended on what ran first."""
+    given (no FMA contraction, not force-inlined): inherited, they were those of the first kernel that
+    compiled it in a process, so the stops' last bits depended on what ran first, and compiled first inside
+    an LLVM-inlined look-up it was marked alwaysinline and inlined into every loop compiled after (the half
+    car's then ran 23 % slower)."""
     return packed_force(buf, off, x)
 
 
