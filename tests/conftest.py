@@ -58,19 +58,17 @@ def pytest_collection_modifyitems(config, items):
     items.sort(key=lambda item: rank.get(item.path.name, len(rank)))  # stable: the rest keep their order
 
 
-def _warm_half_car():
+def _warm_lumped():
     from lumped.models.warm_kernels import warm
-
-    warm(("half",))
-
-
-def _warm_quarter_car_and_full_car():
-    from lumped.models.warm_kernels import warm
-    from pipeline.series import warm as warm_full_car
     from pipeline.sweep import warm as warm_sweep
 
-    warm(("quarter",))
+    warm(("half", "quarter"))
     warm_sweep(("qc_linear_random", "qc_nonlinear_damper"))  # the sweeps' ride-metric kernels, on the quarter car
+
+
+def _warm_full_car():
+    from pipeline.series import warm as warm_full_car
+
     warm_full_car()
 
 
@@ -91,7 +89,10 @@ def compiled_kernels(request, tmp_path_factory):
     worker = getattr(request.config, "workerinput", {}).get("workerid")
     if worker is None:
         return
-    parts = [("half-car", _warm_half_car), ("quarter-car-and-full-car", _warm_quarter_car_and_full_car)]
+    # two parts of about the same cold compile (2026-12-18, load average 7: the lumped models' kernels and the
+    # sweeps' ride metrics 17 CPU-s, the full car's 20; the half car's alone was 27 before it was inlined by
+    # LLVM, when it made a part of its own and the other worker waited for it)
+    parts = [("lumped", _warm_lumped), ("full-car", _warm_full_car)]
     first = int(worker.removeprefix("gw") or 0) % len(parts)
     shared = tmp_path_factory.getbasetemp().parent
     for name, warm in parts[first:] + parts[:first]:
