@@ -189,7 +189,7 @@ _SEEN_CALLER_FILES: dict[str, tuple[int, int]] = {}  # a caller's cache file -> 
 def load_callers_kernels(cache_dir: str) -> None:
     """In a worker: copy into its own numba cache the kernels that the process submitting its tasks has
     cached since the worker started (the lumped kernels a cold job compiles while its workers already run),
-    so that a task using them loads them instead of compiling them again (25 CPU-s for the half car's):
+    so that a task using them loads them instead of compiling them again:
     the kernels cached beside their sources (:func:`_copy_source_caches`) and, when the caller has its own
     ``NUMBA_CACHE_DIR``, the files there that are new or changed since the last call. Does nothing outside a
     worker with a cache of its own (the calling process itself, the serial engine).

@@ -10,6 +10,12 @@
 4. One rerun recording per manoeuvre overlaying the sets (``verification/<manoeuvre>.rrd``), comparison
    figures (paper Fig. 36-39), ``summary.json`` and a self-contained ``report.html``.
 
+With early start (the default) the steps overlap, so that the main process's chain of cases, comparison
+and outputs, the job's critical path, carries no other work: the cases run in the order the sets need
+them, each set's full-car runs start as soon as its cases are done, and the cases' figures are drawn by
+the engine's local workers at a priority below the runs, or by this process where it would otherwise wait
+(docs/performance.md, "The schedule of suspopt run").
+
 ``summary.json`` is rewritten (atomically) after every step with ``status`` "running", and at the end
 with "complete", "interrupted" (Ctrl-C) or "failed", and the list of outputs still ``missing``; so an
 interrupted run leaves readable outputs and says what is not there. Its layout is the JSON Schema

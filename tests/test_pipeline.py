@@ -248,15 +248,22 @@ def test_the_schedule_runs_each_set_as_soon_as_its_cases_are_done(quick_job):
     out, doc, _, events = quick_job
     main = [e for e in events if e["where"] == "main"]
     cases = [e for e in main if e["what"].startswith("case ")]
-    assert [e["what"][5:] for e in cases] == ["qc_linear_random", "hc_linear", "qc_nonlinear_damper",
-                                               "hc_nonlinear", "hc_roll"]
+    order = [e["what"][5:] for e in cases]
+    if any(e["what"] == "wait for the half car's kernels" for e in main):
+        # a cold cache: the quarter-car cases ran while the half car's kernels compiled
+        assert order == ["qc_linear_random", "qc_nonlinear_damper", "hc_linear", "hc_nonlinear", "hc_roll"]
+    else:
+        assert order == ["qc_linear_random", "hc_linear", "qc_nonlinear_damper", "hc_nonlinear", "hc_roll"]
     at = {e["what"][5:]: e for e in cases}
     submits = {e["what"].removeprefix("submit the runs of "): e["start"] for e in main
                if e["what"].startswith("submit ")}
     assert list(submits) == ["'initial'", "'linear optimum'", "'nonlinear optimum'"]
     assert submits["'initial'"] <= at["qc_linear_random"]["start"]
-    assert at["hc_linear"]["end"] <= submits["'linear optimum'"] <= at["qc_nonlinear_damper"]["start"]
-    assert at["hc_roll"]["end"] <= submits["'nonlinear optimum'"]
+    for name, needs in (("'linear optimum'", ("qc_linear_random", "hc_linear")),
+                        ("'nonlinear optimum'", ("qc_nonlinear_damper", "hc_roll"))):
+        done = max(at[c]["end"] for c in needs)
+        later = [e["start"] for e in cases if e["start"] >= done]
+        assert done <= submits[name] <= min(later, default=math.inf), (name, submits, at)
     runs = [e for e in events if e["what"].startswith("run ")]
     assert len(runs) == 3 and all(e["where"].startswith("worker ") for e in runs)
     drawn = {e["what"][8:]: e for e in events if e["what"].startswith("figures ")}
