@@ -12,11 +12,13 @@ case figures) with the process it ran in, start and end in seconds from the job'
 of its process meanwhile (the main process's includes its engine and scheduler threads), and each
 process's busy and idle time.
 
-``--worker-nice N`` runs the job's local workers at niceness N instead of the job's 10 (0: the main
-process's priority), to compare the two on a given machine (not with ``--cold``).
+``--worker-nice N`` runs the job's local workers at niceness N instead of the job's 0 (the main process's
+priority), and ``--figures-during-cases`` sends each case's figure task to the workers as soon as the case
+is done instead of once the cases are done, to compare the variants on a given machine (not with
+``--cold``).
 
 Run:  python benchmarks/pipeline_time.py [--cold] [--sequential] [--one-worker] [--repeat N] [--timeline]
-      [--worker-nice N]
+      [--worker-nice N] [--figures-during-cases]
 """
 
 from __future__ import annotations
@@ -129,12 +131,16 @@ def main():
     ap.add_argument("--repeat", type=int, default=1, help="runs of each variant")
     ap.add_argument("--timeline", action="store_true", help="print each job's schedule")
     ap.add_argument("--worker-nice", type=int, default=None,
-                    help="the niceness of the job's local workers (default: the job's, 10)")
+                    help="the niceness of the job's local workers (default: the job's, 0)")
+    ap.add_argument("--figures-during-cases", action="store_true",
+                    help="send each case's figure task to the workers as soon as the case is done")
     args = ap.parse_args()
-    if args.worker_nice is not None:
-        from pipeline.job import _FullCarRuns
+    from pipeline.job import _CaseFigures, _FullCarRuns
 
+    if args.worker_nice is not None:
         _FullCarRuns.WORKER_NICE = args.worker_nice
+    if args.figures_during_cases:
+        _CaseFigures.DURING_CASES = True
     if args.cold:
         cold(args)
         return

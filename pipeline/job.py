@@ -12,9 +12,9 @@
 
 With early start (the default) the steps overlap, so that the main process's chain of cases, comparison
 and outputs, the job's critical path, carries no other work: the cases run in the order the sets need
-them, each set's full-car runs start as soon as its cases are done, and the cases' figures are drawn by
-the engine's local workers at a priority below the runs, or by this process where it would otherwise wait
-(docs/performance.md, "The schedule of suspopt run").
+them, each set's full-car runs start as soon as its cases are done, and the cases' figures are drawn,
+once the cases are done, by the engine's local workers at a priority below the runs and by this process
+where it would otherwise wait (docs/performance.md, "The schedule of suspopt run").
 
 ``summary.json`` is rewritten (atomically) after every step with ``status`` "running", and at the end
 with "complete", "interrupted" (Ctrl-C) or "failed", and the list of outputs still ``missing``; so an
@@ -561,11 +561,13 @@ def _run_stages(config: RunConfig, out: Path, state: _State, display, early_star
         if early_start:  # the sets whose cases are all done: their full-car runs start now
             full_car.submit([s for s in build_sets(config, results, ready_only=True)
                              if s.name not in full_car.submitted])
-        figures.send()  # after the runs: an idle worker takes a run first
+        if figures.DURING_CASES:
+            figures.send()  # after the runs: an idle worker takes a run first
         figures.poll()
         state.save()
     state.doc["timings_s"]["optimisation"] = time.perf_counter() - t0
     cases_bar.done(f"{len(config.cases)} cases")
+    figures.send()
     # 2. suspension sets
     sets = build_sets(config, results)
     state.doc["sets"] = {s.name: s.to_dict() for s in sets}
@@ -652,8 +654,9 @@ def _run_stages(config: RunConfig, out: Path, state: _State, display, early_star
 
 class _CaseFigures:
     """The inspection figures of the cases whose figures are drawn after the case (early start): as tasks on
-    the engine's local workers when it has two or more (submitted as soon as the case is done, at a
-    priority below the full-car runs, so a worker takes one only when no run waits), else in this process
+    the engine's local workers when it has two or more (sent once the cases are done, or with
+    ``DURING_CASES`` as soon as each case is, at a priority below the full-car runs, so a worker takes one
+    only when no run waits), else in this process
     (:meth:`draw_here`, while the full car runs or a kernel compiles). A case's figures are listed (in its
     ``result.json`` and the summary) once they are written; those submitted are expected outputs, so an
     interrupted run lists what it did not write.
@@ -664,6 +667,12 @@ class _CaseFigures:
     """
 
     PRIORITY = -1  # Dask priority of a figure task (the full-car runs have 0)
+    # Whether a case's figure task goes to the workers as soon as the case is done (True) or once the
+    # cases are done (False). Measured under load (docs/performance.md, "The schedule of suspopt run"),
+    # workers drawing figures beside the cases took the cores the cases' landscapes use and lengthened
+    # the main process's chain, the job's critical path, by more than the figures saved; sent after the
+    # cases, they are drawn by the two workers and this process at once while the last runs finish.
+    DURING_CASES = False
 
     def __init__(self, config: RunConfig, out: Path, state: _State, display, full_car: _FullCarRuns | None):
         self.config, self.out, self.state, self.display = config, out, state, display
@@ -808,7 +817,9 @@ class _FullCarRuns:
     # Dask priority of the ride runs: the comparison the main process makes right after the cases needs
     # them all, the verification runs only come after it (and the case figures, at -1, at the end)
     RIDE_PRIORITY = 1
-    WORKER_NICE = 10
+    # the workers' OS niceness: 10 measured 4 % faster than main under a moderate load, but under a heavy
+    # one the other processes of the machine starved the workers (a cold job 399 s against main's 250 s)
+    WORKER_NICE = 0
 
     def __init__(self, config: RunConfig, out: Path, state: _State, vehicle, vehicle_digest: str, code: str):
         from pipeline.engine import Engine
@@ -817,9 +828,6 @@ class _FullCarRuns:
         self.load_states = list(vehicle.load_states) or [vehicle.load_state]
         planned = len(config.sets) * (len(config.manoeuvres) + len(config.ride) * len(self.load_states))
         local = 0 if config.workers <= 1 or planned <= 1 else min(config.workers, planned)
-        # the local workers at a lower OS priority (niceness 10): the main process's cases, then its
-        # comparison and outputs, are the job's critical path, and the workers' runs and figures take the
-        # cores it leaves (a landscape uses both; the searches, set-ups and outputs one)
         self.engine = Engine(scheduler=config.scheduler or None, workers=local,
                              warm="pipeline.series:warm" if local else None, nice=self.WORKER_NICE)
         self.submitted: set[str] = set()
