@@ -7,9 +7,11 @@ The workload runs in a fresh process with an empty ``NUMBA_CACHE_DIR`` (cold) un
 * ``kernels`` (default): every lumped kernel a case runs, once (``lumped.models.warm_kernels.warm``);
 * ``cases``: the default job's six cases with their landscapes (``lumped.study.cases.run_case``);
 * ``job``: the whole default ``suspopt run`` (the engine's workers are other processes: only this
-  process's compiles are listed).
+  process's compiles are listed);
+* ``fullcar``: every full-car kernel a run compiles (``pipeline.series.warm``: the step-size check, a few
+  steps of the van with samples, ``measure()``).
 
-Run:  python benchmarks/compile_census.py [kernels|cases|job] [--warm] [--top N]
+Run:  python benchmarks/compile_census.py [kernels|cases|job|fullcar] [--warm] [--top N]
 """
 
 from __future__ import annotations
@@ -27,7 +29,7 @@ def _census(workload: str) -> list[dict]:
     """Run ``workload`` in this process with every ``Dispatcher.compile`` timed; returns one row per call
     that compiled or loaded a signature (in the order they finished).
 
-    ``workload``: "kernels", "cases" or "job".
+    ``workload``: "kernels", "cases", "job" or "fullcar".
     """
     import threading
 
@@ -67,6 +69,10 @@ def _census(workload: str) -> list[dict]:
         from lumped.models.warm_kernels import warm
 
         warm()
+    elif workload == "fullcar":
+        from pipeline.series import warm
+
+        warm()
     elif workload == "cases":
         from lumped.study.cases import load_case, run_case
         from lumped.vehicle.description import load_vehicle
@@ -92,7 +98,7 @@ def _census(workload: str) -> list[dict]:
 def main():
     """Run the census in a fresh process (see the module docstring) and print it."""
     ap = argparse.ArgumentParser()
-    ap.add_argument("workload", nargs="?", default="kernels", choices=("kernels", "cases", "job"))
+    ap.add_argument("workload", nargs="?", default="kernels", choices=("kernels", "cases", "job", "fullcar"))
     ap.add_argument("--warm", action="store_true", help="keep the kernel caches (loads instead of compiles)")
     ap.add_argument("--top", type=int, default=40, help="rows to print, dearest first")
     ap.add_argument("--child", action="store_true", help=argparse.SUPPRESS)

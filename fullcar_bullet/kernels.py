@@ -374,7 +374,8 @@ def van_core(tp, cfg, leg_f, leg_r, q_fl, v_fl, q_fr, v_fr, q_h, v_h, psi, v_psi
              out[OUT_TQ] + out[jq + 4], out[OUT_TQ + 1] + out[jq + 5], out[OUT_TQ + 2] + out[jq + 6],
              out[OUT_TQ + 3] + out[jq + 7], out[jq + 8], out[jq + 9], out[jq + 10]),
             (out[b], out[b + 1], out[b + 2]), (out[b + 3], out[b + 4], out[b + 5]),
-            (_wheel_out(out, 0), _wheel_out(out, 1), _wheel_out(out, 2), _wheel_out(out, 3)))
+            (_wheel_out(out, np.int64(0)), _wheel_out(out, np.int64(1)), _wheel_out(out, np.int64(2)),
+             _wheel_out(out, np.int64(3))))
 
 
 # The steering servos and the tyre loads' projection (joint_loads): the block's ramp (start angles, rates FL,
@@ -410,7 +411,7 @@ def pack_steer(dt: float, inertias, limits, aligning_torque: bool, rear_half_tra
     return c
 
 
-@njit(cache=True, inline="always")
+@njit(cache=True, forceinline=True)
 def _columns(q):
     """The rotation matrix columns x, y, z of quaternion ``q`` (x, y, z, w)."""
     x, y, z, w = q
@@ -419,12 +420,12 @@ def _columns(q):
             (2.0 * (x * z + w * y), 2.0 * (y * z - w * x), 1.0 - 2.0 * (x * x + y * y)))
 
 
-@njit(cache=True, inline="always")
+@njit(cache=True, forceinline=True)
 def _dot(a, b):
     return a[0] * b[0] + a[1] * b[1] + a[2] * b[2]
 
 
-@njit(cache=True, inline="always")
+@njit(cache=True, forceinline=True)
 def _moment(out, i, ox, oy, oz, mz_on):
     """Moment [N m] about the point (ox, oy, oz) [m] of tyre ``i``'s force at its contact point, plus its
     aligning torque when ``mz_on``; zero for a wheel off the road (nothing is applied then)."""
@@ -543,7 +544,7 @@ def joint_loads(ctl, st, psi, p0, o0, p1, o1, p2, o2, p3, o3, e, aero_f, aero_p,
     out[b], out[b + 1], out[b + 2], out[b + 3], out[b + 4], out[b + 5] = fx, fy, fz, tx, ty, tz
 
 
-@njit(cache=True, inline="always")
+@njit(cache=True, forceinline=True)
 def _wheel_out(out, i):
     """Wheel ``i``'s world force [N], its point [m], the aligning torque vector [N m] and Fz [N] from ``out``."""
     g, pt, m = OUT_G + 3 * i, OUT_POINT + 3 * i, OUT_MZV + 3 * i
@@ -568,10 +569,10 @@ def road_from_hits(hits, road):
                 nx += hit[4][0]
                 ny += hit[4][1]
                 nz += hit[4][2]
-        _road_row(road, i, n_hit, n_rays, hz, nx, ny, nz)
+        _road_row(road, i, np.int64(n_hit), n_rays, hz, nx, ny, nz)
 
 
-@njit(cache=True, inline="always")
+@njit(cache=True, forceinline=True)
 def _road_row(road, i, n_hit, n_rays, hz, nx, ny, nz):
     """Wheel ``i``'s five values of ``road`` from the sums over ``n_hit`` of ``n_rays`` rays (one ray: taken
     as it is)."""
@@ -662,7 +663,7 @@ def road_from_ground(g, grid, offsets, length, pos, orn, i, road):
     n_rays = len(offsets)
     if g[G_KIND] == GROUND_PLANE:  # every ray finds z = 0 with the normal up, wherever it starts
         n_hit = n_rays if pz - length < 0.0 < pz else 0
-        _road_row(road, i, n_hit, n_rays, 0.0, 0.0, 0.0, float(n_hit))
+        _road_row(road, i, np.int64(n_hit), n_rays, 0.0, 0.0, 0.0, float(n_hit))
         return
     qx, qy, qz, qw = orn
     ax = 2.0 * (qx * qy - qw * qz)
@@ -680,7 +681,7 @@ def road_from_ground(g, grid, offsets, length, pos, orn, i, road):
             nx += a
             ny += b
             nz += c
-    _road_row(road, i, n_hit, n_rays, hz, nx, ny, nz)
+    _road_row(road, i, np.int64(n_hit), n_rays, hz, nx, ny, nz)
 
 
 @njit(cache=True)
@@ -748,7 +749,7 @@ def pack_kinematics(links) -> np.ndarray:
     return k
 
 
-@njit(cache=True, inline="always")
+@njit(cache=True, forceinline=True)
 def _qmul(a, b):
     """The quaternion product a b, (x, y, z, w) order."""
     ax, ay, az, aw = a
@@ -757,19 +758,19 @@ def _qmul(a, b):
             aw * bz + ax * by - ay * bx + az * bw, aw * bw - ax * bx - ay * by - az * bz)
 
 
-@njit(cache=True, inline="always")
+@njit(cache=True, forceinline=True)
 def _rot(c, r):
     """The columns ``c`` (x, y, z) of a rotation times the vector ``r``."""
     return (c[0][0] * r[0] + c[1][0] * r[1] + c[2][0] * r[2], c[0][1] * r[0] + c[1][1] * r[1] + c[2][1] * r[2],
             c[0][2] * r[0] + c[1][2] * r[1] + c[2][2] * r[2])
 
 
-@njit(cache=True, inline="always")
+@njit(cache=True, forceinline=True)
 def _cross(a, b):
     return (a[1] * b[2] - a[2] * b[1], a[2] * b[0] - a[0] * b[2], a[0] * b[1] - a[1] * b[0])
 
 
-@njit(cache=True, inline="always")
+@njit(cache=True, forceinline=True)
 def _front_carrier(kin, k, bp, bo, cols, bv, bw, q, qd, delta, delta_d):
     """A front wheel's centre [m], its hub's orientation, the centre's velocity [m/s] and the hub's angular
     velocity [rad/s] (world frame) from the base's state and the strut (``q`` [m], ``qd`` [m/s]) and
@@ -785,7 +786,7 @@ def _front_carrier(kin, k, bp, bo, cols, bv, bw, q, qd, delta, delta_d):
             (bw[0] + delta_d * z[0], bw[1] + delta_d * z[1], bw[2] + delta_d * z[2]))
 
 
-@njit(cache=True)
+@njit(cache=True, forceinline=False)  # out of line even when first compiled inside four_wheel_poses
 def carrier_states(kin, bp, bo, bv, bw, q_fl, v_fl, q_fr, v_fr, q_h, v_h, psi, v_psi, d_fl, u_fl, d_fr, u_fr, d_r,
                    u_r):
     """The four wheels' states as :func:`van_core` reads them, from the base's and the joints' instead of
@@ -803,8 +804,8 @@ def carrier_states(kin, bp, bo, bv, bw, q_fl, v_fl, q_fr, v_fr, q_h, v_h, psi, v
     ``d_r``, ``u_r``: the rear axle's steer joint [rad, rad/s].
     """
     cols = _columns(bo)
-    fl = _front_carrier(kin, K_FL, bp, bo, cols, bv, bw, q_fl, v_fl, d_fl, u_fl)
-    fr = _front_carrier(kin, K_FR, bp, bo, cols, bv, bw, q_fr, v_fr, d_fr, u_fr)
+    fl = _front_carrier(kin, np.int64(K_FL), bp, bo, cols, bv, bw, q_fl, v_fl, d_fl, u_fl)
+    fr = _front_carrier(kin, np.int64(K_FR), bp, bo, cols, bv, bw, q_fr, v_fr, d_fr, u_fr)
     # rear: heave along the chassis z at the roll centre, then yaw (steer) about z, then roll about x
     z = cols[2]
     r = _rot(cols, (kin[K_REAR], kin[K_REAR + 1], kin[K_REAR + 2] + q_h))
@@ -827,7 +828,7 @@ def carrier_states(kin, bp, bo, bv, bw, q_fl, v_fl, q_fr, v_fr, q_h, v_h, psi, v
     return fl, fr, rl, rr
 
 
-@njit(cache=True, inline="always")
+@njit(cache=True, forceinline=True)
 def _wheel_pose(wheel, spin):
     """(x, y, z [m], qx, qy, qz, qw) of a wheel: its carrier's centre, and orientation turned by ``spin`` [rad]
     about y."""
@@ -837,7 +838,7 @@ def _wheel_pose(wheel, spin):
     return c[0], c[1], c[2], q[0], q[1], q[2], q[3]
 
 
-@njit(cache=True, inline="always")
+@njit(cache=True, forceinline=True)
 def four_wheel_poses(kin, pos, orn, q_fl, q_fr, q_h, psi, a_fl, a_fr, a_rl, a_rr, d_fl, d_fr, d_r):
     """The four wheels' poses FL, FR, RL, RR, each (x, y, z [m], qx, qy, qz, qw), by :func:`carrier_states` from
     the base's position ``pos`` [m] and quaternion ``orn`` and the joint positions: struts ``q_fl``, ``q_fr``
@@ -906,7 +907,7 @@ def pack_step(tp, van, leg_f, leg_r, kin, gnd, offsets, sides) -> tuple[np.ndarr
     return packed, [packed[int(starts[i]):int(starts[i + 1])] for i in range(len(parts))]
 
 
-@njit(cache=True, inline="always")
+@njit(cache=True, forceinline=True)
 def _part(packed, k):
     return packed[int(packed[k]):int(packed[k + 1])]
 
@@ -926,18 +927,22 @@ def van_step_base(packed, grid, work, q_fl, v_fl, q_fr, v_fr, q_h, v_h, psi, v_p
     ``d_fl``, ``u_fl``, ``d_fr``, ``u_fr``, ``d_r``, ``u_r``, ``bp``, ``bo``, ``bv``, ``bw``: as in
     :func:`carrier_states` (with their units there).
     """
-    tp, cfg, leg_f, leg_r = _part(packed, S_TP), _part(packed, S_VAN), _part(packed, S_LEG_F), _part(packed, S_LEG_R)
-    kin, gnd, offsets, sd = _part(packed, S_KIN), _part(packed, S_GND), _part(packed, S_OFFSETS), _part(packed, S_SIDES)
+    # the parts' indices as int64, not constants: numba compiles a helper once per literal argument value
+    tp, cfg = _part(packed, np.int64(S_TP)), _part(packed, np.int64(S_VAN))
+    leg_f, leg_r = _part(packed, np.int64(S_LEG_F)), _part(packed, np.int64(S_LEG_R))
+    kin, gnd = _part(packed, np.int64(S_KIN)), _part(packed, np.int64(S_GND))
+    offsets, sd = _part(packed, np.int64(S_OFFSETS)), _part(packed, np.int64(S_SIDES))
     ctl, slip, out = work[W_CTL:W_CTL + C_SIZE], work[W_SLIP:W_SLIP + 8], work[W_OUT:W_OUT + OUT_SIZE]
     a, g, f, p = W_DRIVE, W_GV, W_AERO_F, W_AERO_P
     (p0, o0, v0, r0), (p1, o1, v1, r1), (p2, o2, v2, r2), (p3, o3, v3, r3) = carrier_states(
         kin, bp, bo, bv, bw, q_fl, v_fl, q_fr, v_fr, q_h, v_h, psi, v_psi, d_fl, u_fl, d_fr, u_fr, d_r, u_r)
     road = out[OUT_ROAD:OUT_ROAD + 20]
     length = cfg[VAN_RAY_LENGTH]
-    road_from_ground(gnd, grid, offsets, length, p0, o0, 0, road)
-    road_from_ground(gnd, grid, offsets, length, p1, o1, 1, road)
-    road_from_ground(gnd, grid, offsets, length, p2, o2, 2, road)
-    road_from_ground(gnd, grid, offsets, length, p3, o3, 3, road)
+    # one call site with a run-time wheel index: four calls with the constants 0-3 compiled four signatures
+    # (numba types a constant argument as its literal value)
+    poses = ((p0, o0), (p1, o1), (p2, o2), (p3, o3))
+    for i in range(4):
+        road_from_ground(gnd, grid, offsets, length, poses[i][0], poses[i][1], i, road)
     # the carriers do not spin: their spin angles are zero (joint_loads turns the wheel frames back by them)
     st = (d_fl, u_fl, d_fr, u_fr, d_r, u_r, 0.0, 0.0, 0.0, 0.0)
     joint, base_f, base_t, _ = van_core(
