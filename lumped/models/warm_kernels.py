@@ -1,6 +1,6 @@
 """Compiling the lumped kernels ahead of their first use: numba compiles a kernel the first time a process
 calls it with new argument types (a fresh installation compiles all the lumped kernels the cases run in
-about 12 CPU-seconds), and keeps it in its cache for later processes. :func:`warm` runs every kernel a case
+about 11 CPU-seconds), and keeps it in its cache for later processes. :func:`warm` runs every kernel a case
 runs with the argument types the cases use, so a thread or another process can pay that compile while other
 work runs (``python -m lumped.models.warm_kernels quarter half`` prints each model's name when it is done),
 and :func:`compiled` tells whether the cache holds a model's kernels already."""
