@@ -23,6 +23,9 @@ import subprocess
 import sys
 import tempfile
 import time
+from pathlib import Path
+
+sys.path.insert(0, str(Path(__file__).resolve().parents[1] / "tests"))  # compile_log's timer
 
 
 def _census(workload: str) -> list[dict]:
@@ -31,39 +34,10 @@ def _census(workload: str) -> list[dict]:
 
     ``workload``: "kernels", "cases", "job" or "fullcar".
     """
-    import threading
-
-    from numba.core import dispatcher
+    from compile_log import time_compiles  # tests/compile_log.py: the same timer for the test suite
 
     rows: list[dict] = []
-    stack: list[dict] = []
-    original = dispatcher.Dispatcher.compile
-
-    def compile(self, sig):
-        args = tuple(sig) if not hasattr(sig, "args") else tuple(sig.args)
-        if self.overloads.get(args) is not None:
-            return original(self, sig)
-        hits = sum(self._cache_hits.values())
-        frame = {"name": getattr(self.py_func, "__qualname__", str(self)),
-                 "module": getattr(self.py_func, "__module__", ""),
-                 "sig": ", ".join(str(a) for a in args), "nested_wall": 0.0, "nested_cpu": 0.0,
-                 "thread": threading.current_thread().name}
-        stack.append(frame)
-        w0, c0 = time.perf_counter(), time.thread_time()
-        try:
-            return original(self, sig)
-        finally:
-            wall, cpu = time.perf_counter() - w0, time.thread_time() - c0
-            stack.pop()
-            frame.update(wall=wall, cpu=cpu, own_wall=wall - frame.pop("nested_wall"),
-                         own_cpu=cpu - frame.pop("nested_cpu"), cached=sum(self._cache_hits.values()) > hits)
-            if stack:
-                stack[-1]["nested_wall"] += wall
-                stack[-1]["nested_cpu"] += cpu
-            frame["depth"] = len(stack)
-            rows.append(frame)
-
-    dispatcher.Dispatcher.compile = compile
+    time_compiles(rows.append)
     t0 = time.perf_counter()
     if workload == "kernels":
         from lumped.models.warm_kernels import warm
@@ -124,7 +98,7 @@ def main():
           f"CPU; load average {load[0]:.2f} -> {os.getloadavg()[0]:.2f}")
     by_name: dict[str, list[dict]] = {}
     for r in rows:
-        by_name.setdefault(f"{r['module']}.{r['name']}", []).append(r)
+        by_name.setdefault(r["name"], []).append(r)
     print("\nown time per dispatcher (nested compiles excluded), dearest first:")
     print(f"{'dispatcher':60s} {'sigs':>4s} {'own CPU s':>9s} {'own wall s':>10s} {'incl. wall s':>12s}")
     order = sorted(by_name.items(), key=lambda kv: -sum(r["own_cpu"] for r in kv[1]))

@@ -22,12 +22,19 @@ from collections import defaultdict
 _current = {"test": "(collection)"}
 
 
-def _install(path: str, worker: str) -> None:
+def time_compiles(on_compile) -> None:
+    """Time every ``Dispatcher.compile`` of this process that compiles or loads a signature from then on, and
+    call ``on_compile(row)`` with a dict for each when it finishes: name (module.qualname), sig, wall and
+    cpu [s] (this thread's, nested compiles included), own_wall and own_cpu [s] (nested compiles taken
+    out), cached (loaded from numba's cache rather than compiled), depth (0: not nested in another's
+    compile), thread. Shared with benchmarks/compile_census.py.
+
+    ``on_compile``: called with each row, in the order the compiles finish.
+    """
     from numba.core import dispatcher
 
     original = dispatcher.Dispatcher.compile
     stack: list[dict] = []
-    lock = threading.Lock()
 
     def compile(self, sig):
         args = tuple(sig) if not hasattr(sig, "args") else tuple(sig.args)
@@ -45,15 +52,26 @@ def _install(path: str, worker: str) -> None:
             if stack:
                 stack[-1]["nested_wall"] += wall
                 stack[-1]["nested_cpu"] += cpu
-            if sum(self._cache_hits.values()) == hits:  # compiled, not loaded
-                row = {"test": _current["test"], "worker": worker, "depth": len(stack),
-                       "name": f"{getattr(self.py_func, '__module__', '')}.{self.py_func.__qualname__}",
-                       "sig": ", ".join(str(a) for a in args), "own_wall": wall - frame["nested_wall"],
-                       "own_cpu": cpu - frame["nested_cpu"]}
-                with lock, open(path, "a") as f:
-                    f.write(json.dumps(row) + "\n")
+            on_compile({"name": f"{getattr(self.py_func, '__module__', '')}.{self.py_func.__qualname__}",
+                        "sig": ", ".join(str(a) for a in args), "wall": wall, "cpu": cpu,
+                        "own_wall": wall - frame["nested_wall"], "own_cpu": cpu - frame["nested_cpu"],
+                        "cached": sum(self._cache_hits.values()) > hits, "depth": len(stack),
+                        "thread": threading.current_thread().name})
 
     dispatcher.Dispatcher.compile = compile
+
+
+def _install(path: str, worker: str) -> None:
+    lock = threading.Lock()
+
+    def log(row):
+        if row["cached"]:  # loaded, not compiled
+            return
+        row.update(test=_current["test"], worker=worker)
+        with lock, open(path, "a") as f:
+            f.write(json.dumps(row) + "\n")
+
+    time_compiles(log)
 
 
 def pytest_configure(config):
