@@ -10,6 +10,7 @@ The verification and cross-fidelity figures need full-car runs: ``--job DIR`` ta
 ``suspopt run --out DIR`` (its MCAP recordings and summary.json).
 
 Run:  python benchmarks/figures_speed.py [--job DIR] [--against REF] [--repeat N] [--cases A,B] [--keep DIR]
+                                         [--data FILE] [--worker]
 """
 
 from __future__ import annotations
@@ -18,6 +19,7 @@ import argparse
 import importlib.util
 import json
 import os
+import pickle
 import subprocess
 import sys
 import tempfile
@@ -44,15 +46,17 @@ def load_plots(ref: str | None, tmp: Path):
     return module
 
 
-def case_jobs(names: list[str]) -> list[tuple[str, str, object]]:
-    """(figure type, case, a function of the plots module writing the figure into a folder) of the cases
-    ``names``, optimised here with their 40 x 40 landscapes."""
+def figure_data(names: list[str]) -> list[tuple]:
+    """(result without its live simulation objects, convergence, characteristic curves, time histories,
+    Bode data) of each of the cases ``names``, optimised here with their 40 x 40 landscapes."""
+    from dataclasses import replace
+
     from lumped.study import inspection
     from lumped.study.cases import load_case, run_case
     from pipeline.job import case_name
     from pipeline.plots import _BANDS
 
-    results, jobs = {}, []
+    results, out = {}, []
     for name in names:
         case = load_case(name)
         prev = results.get(case_name(case.previous)) if case.previous else None
@@ -67,6 +71,26 @@ def case_jobs(names: list[str]) -> list[tuple[str, str, object]]:
         hist = inspection.time_histories(res)
         bode = inspection.frequency_responses(res, bands_per_octave=_BANDS)
         print(f"  {case.name}: case {t_case:.1f} CPU-s, figure data {time.process_time() - t:.2f} CPU-s", flush=True)
+        out.append((replace(res, problem=None, start_response=None, optimum_response=None), conv, curves, hist, bode))
+    return out
+
+
+def case_jobs(names: list[str], data_file: Path | None = None) -> list[tuple[str, str, object]]:
+    """(figure type, case, a function of the plots module writing the figure into a folder) of the cases
+    ``names``, optimised here with their 40 x 40 landscapes; or, when the pickle ``data_file`` exists, with
+    the figure data it holds (written there otherwise), to time the drawing again without the cases."""
+    import cloudpickle  # a dependency of dask
+
+    if data_file is not None and data_file.exists():
+        data = pickle.loads(data_file.read_bytes())
+        data = [d for d in data if not names or d[0].case.name in names]
+    else:
+        data = figure_data(names)
+        if data_file is not None:
+            data_file.write_bytes(cloudpickle.dumps(data))  # the responses hold lambdas
+    jobs = []
+    for res, conv, curves, hist, bode in data:
+        case = res.case
         land = res.landscape
         stem = case.name
         jobs += [("convergence", stem, lambda p, d, r=res, c=conv: p._save(p.convergence_figure(r, c),
@@ -107,6 +131,30 @@ def job_jobs(job: Path) -> list[tuple[str, str, object]]:
     return jobs
 
 
+def worker_tasks(data_file: Path, out: Path) -> None:
+    """Run :func:`pipeline.case_job.figures_task` on every case of the pickle ``data_file`` (written by
+    ``--data``) as an engine worker does, in this fresh process, writing into ``out``: first each case's
+    problem is rebuilt and simulated once (the worker's warm-up loads the kernels before its first task),
+    then the tasks, each timed; the first also imports matplotlib and warms its caches."""
+    import cloudpickle  # noqa: F401  (the pickle's lambdas)
+
+    t0 = time.process_time()
+    from lumped.study.cases import Problem
+    from pipeline.case_job import _vehicle, figures_payload, figures_task
+
+    data = pickle.loads(data_file.read_bytes())
+    for res, *_ in data:
+        Problem(res.case, _vehicle(None)).simulate(res.start)
+    print(f"  worker start (imports, kernels, one run per case): {time.process_time() - t0:.2f} CPU-s", flush=True)
+    for k, (res, *_) in enumerate(data):
+        payload = figures_payload(res, out / res.case.name, None, ("png",))
+        t = time.process_time()
+        done = figures_task(payload)
+        print(f"  task {k + 1} {res.case.name:22s} {time.process_time() - t:5.2f} CPU-s, {len(done['files'])} files",
+              flush=True)
+    print(f"  all: {time.process_time() - t0:.2f} CPU-s; load average {os.getloadavg()[0]:.2f}")
+
+
 def timed(draw, plots, out: Path) -> tuple[float, int]:
     """CPU time [s] of ``draw`` with the module ``plots`` into ``out``, and the bytes written."""
     t = time.process_time()
@@ -122,7 +170,17 @@ def main():
     ap.add_argument("--repeat", type=int, default=1, help="draws of each figure per module (the minimum is kept)")
     ap.add_argument("--cases", default="", help="comma-separated cases (default: the shipped job's six)")
     ap.add_argument("--keep", type=Path, help="write the figures here (current/, REF/) to look at them")
+    ap.add_argument("--data", type=Path, help="a pickle of the cases' figure data: read if it exists (no "
+                                              "optimisation), else written")
+    ap.add_argument("--worker", action="store_true", help="with --data FILE (written earlier): the case figure "
+                                                          "tasks as a fresh engine worker runs them, and stop")
     args = ap.parse_args()
+    if args.worker:
+        if args.data is None or not args.data.exists():
+            ap.error("--worker needs --data FILE written by an earlier run")
+        with tempfile.TemporaryDirectory() as tmp:
+            worker_tasks(args.data, args.keep or Path(tmp))
+        return
     from pipeline.config import load_config
 
     names = args.cases.split(",") if args.cases else list(load_config().cases)
@@ -136,7 +194,7 @@ def main():
         for d in dirs.values():
             d.mkdir(parents=True, exist_ok=True)
         print(f"optimising {len(names)} cases (load average {os.getloadavg()[0]:.2f})", flush=True)
-        jobs = case_jobs(names) + (job_jobs(args.job) if args.job else [])
+        jobs = case_jobs(names, args.data) + (job_jobs(args.job) if args.job else [])
         for key, plots in variants.items():  # warm-up: fonts, caches
             jobs[0][2](plots, dirs[key])
         per_type: dict[str, dict[str, list]] = {}

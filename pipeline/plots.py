@@ -20,20 +20,26 @@ Each function ``*_figure(result, ...)`` returns a Figure so notebooks can show o
 
 from __future__ import annotations
 
+import functools
+import gc
+import io
 import math
+import struct
 import textwrap
+import types
+import zlib
+from contextlib import contextmanager
 from pathlib import Path
 
 import matplotlib
 import numpy as np
+from matplotlib import font_manager, ft2font
 from matplotlib.backends.backend_agg import FigureCanvasAgg
 from matplotlib.collections import LineCollection
 from matplotlib.colors import BoundaryNorm, to_rgba
 from matplotlib.figure import Figure
 from matplotlib.lines import Line2D
 from matplotlib.ticker import FixedLocator, FuncFormatter, MaxNLocator, NullFormatter, NullLocator
-from PIL import Image
-from PIL.PngImagePlugin import PngInfo
 
 from lumped.study import inspection
 from pipeline.numbers import fmt
@@ -455,7 +461,10 @@ def bode_figure(result, data: dict | None = None) -> Figure:
         am.set_ylabel(f"magnitude [dB]  (20 log10 |H|, H in {c['unit']})", fontsize=9)
         ap.set_ylabel("phase [deg]")
         ap.set_xlabel("frequency [Hz]")
-        ap.yaxis.set_major_locator(FixedLocator(np.arange(-720, 721, 45)))
+        # every 45 deg, the ticks within the view only: a tick outside it is still made and updated
+        lo, hi = ap.get_ylim()
+        phase = np.arange(-720, 721, 45)
+        ap.yaxis.set_major_locator(FixedLocator(phase[(phase >= lo - 45) & (phase <= hi + 45)]))
         am.legend(fontsize=7, loc="lower left")
         for ax in (am, ap):
             _grid(ax)
@@ -485,45 +494,198 @@ def _save(fig: Figure, stem: Path, formats) -> list[Path]:
     once: ``savefig``'s own path would lay the figure out and draw it up to three times (a layout pass, a
     tight bounding box, the drawing). The figures keep everything inside their canvas (the Bode note is a
     ``supxlabel``), so no tight box is needed; ``tests/test_inspection.py`` checks that no text is clipped.
-    The log axes' minor ticks become two artists each (:func:`_light_minor_ticks`), and the PNG is written
-    by Pillow as RGB at zlib level 3: faster than matplotlib's RGBA at level 6, and a few per cent smaller.
+    The log axes' minor ticks become two artists each (:func:`_light_minor_ticks`), each axis computes its
+    ticks and their label boxes once per state (:func:`_ticks_once`), the cyclic garbage collector waits
+    (:func:`_gc_paused`), and the PNG is written by :func:`_write_png`.
 
     ``fig``: the figure (laid out and modified in place); ``stem``: the path without suffix; ``formats``:
     file formats ("png", "svg", or any other that matplotlib writes).
     """
-    fig.set_dpi(DPI)
-    canvas = FigureCanvasAgg(fig)
-    minor_ticks = _light_minor_ticks(fig)
-    engine = fig.get_layout_engine()
-    if engine is not None:
-        engine.execute(fig)
-        fig.set_layout_engine("none")
-    minor_ticks()
-    paths = []
-    for kind in formats:
-        path = stem.with_suffix(f".{kind}")
-        with atomic_path(path) as tmp:
-            if kind == "png":
-                _write_png(fig, canvas, tmp)
-            else:
-                fig.savefig(tmp, format=kind, dpi=DPI)
-        paths.append(path)
+    with _gc_paused():
+        fig.set_dpi(DPI)
+        canvas = FigureCanvasAgg(fig)
+        minor_ticks = _light_minor_ticks(fig)
+        restore = _ticks_once(fig)
+        try:
+            engine = fig.get_layout_engine()
+            if engine is not None:
+                with _fonts_in_memory():
+                    engine.execute(fig)
+                fig.set_layout_engine("none")
+            minor_ticks()
+            paths = []
+            for kind in formats:
+                path = stem.with_suffix(f".{kind}")
+                with atomic_path(path) as tmp:
+                    if kind == "png":
+                        with _fonts_in_memory():
+                            _write_png(fig, canvas, tmp)
+                    else:
+                        fig.savefig(tmp, format=kind, dpi=DPI)
+                paths.append(path)
+        finally:
+            restore()
     return paths
 
 
-_PNG_LEVEL = 3  # zlib level: 0.5-0.6x the encoding time of level 6 at about the same size in RGB
+@contextmanager
+def _gc_paused():
+    """Hold Python's cyclic garbage collector while a figure is built and drawn. A figure makes tens of
+    thousands of small objects that live until it is written; each automatic collection on the way walks
+    them all again (3-5 % of a figure's CPU time, more in a worker whose heap holds the simulation
+    libraries). The figure's garbage goes at the first collection after it."""
+    if not gc.isenabled():
+        yield
+        return
+    gc.disable()
+    try:
+        yield
+    finally:
+        gc.enable()
+
+
+class _FontsFromMemory(types.ModuleType):
+    """Stands for :mod:`matplotlib.ft2font` inside :mod:`matplotlib.font_manager` while
+    :func:`_fonts_in_memory` holds: the same module, except that a font is opened on the file's bytes in
+    memory instead of the file."""
+
+    _bytes: dict[str, bytes] = {}
+
+    def __getattr__(self, name):
+        return getattr(ft2font, name)
+
+    @staticmethod
+    def FT2Font(path, *args, **kwargs):  # noqa: N802  (matplotlib's name)
+        """An ``FT2Font`` of the font file ``path`` read into memory (``args``, ``kwargs``: FT2Font's)."""
+        if isinstance(path, (str, bytes)) or hasattr(path, "__fspath__"):
+            key = str(path)
+            if key not in _FontsFromMemory._bytes:
+                with open(path, "rb") as fh:
+                    _FontsFromMemory._bytes[key] = fh.read()
+            path = io.BytesIO(_FontsFromMemory._bytes[key])
+        return ft2font.FT2Font(path, *args, **kwargs)
+
+
+_FROM_MEMORY = _FontsFromMemory("ft2font_from_memory")
+_ORIGINAL_GET_FONT = getattr(font_manager, "_get_font", None)
+# matplotlib's own cached font loader, undecorated, under a cache of this module's: the fonts it makes
+# while _fonts_in_memory holds are kept here, never in matplotlib's cache
+_MEMORY_GET_FONT = (functools.lru_cache(64)(font_manager._get_font.__wrapped__)
+                    if hasattr(getattr(font_manager, "_get_font", None), "__wrapped__")
+                    and getattr(font_manager, "ft2font", None) is ft2font else None)
+
+
+@contextmanager
+def _fonts_in_memory():
+    """While it holds, the fonts matplotlib measures and draws text with read their glyphs from memory.
+
+    matplotlib's ``FT2Font`` (3.11 and before) reads every glyph it loads through Python ``seek`` and ``read`` calls on
+    the open font file (about ten system calls a glyph, and a glyph is loaded each time a string is
+    measured or drawn): a quarter of the figures' CPU time went there. matplotlib's own fix maps the file
+    into memory (matplotlib pull request 32064, after 3.11); until then, the fonts used inside this
+    context are opened on the file's bytes (``io.BytesIO``), with matplotlib's own font loader, and kept in
+    a cache of this module's, so the glyph loads make no system call and the figures' other formats, and
+    any other use of matplotlib's fonts, keep matplotlib's own font objects (a PDF backend needs a font's
+    file name). Without the loader this expects (another matplotlib), nothing changes.
+    """
+    if _MEMORY_GET_FONT is None:
+        yield
+        return
+    font_manager.ft2font, font_manager._get_font = _FROM_MEMORY, _MEMORY_GET_FONT
+    try:
+        yield
+    finally:
+        font_manager.ft2font, font_manager._get_font = ft2font, _ORIGINAL_GET_FONT
+
+
+def _ticks_once(fig: Figure):
+    """Let every axis of ``fig`` compute its ticks, and the boxes of their labels, once per state; returns
+    the function that takes this off again.
+
+    A layout pass asks each axis for its ticks (locator, formatter, an update of every tick) and their
+    label boxes (the text extent of every label) several times over: for its tight box, for the axis
+    label's place, for each of the four spines' extents, for the title's place; the drawing asks again.
+    Between those calls nothing that decides them changes, so each axis keeps the last answer with the
+    state it was computed in (view interval, the axes' box in pixels, locators, formatters and tick
+    parameters) and computes again only when that state differs: the layout's two passes (the axes move
+    between them) and the drawing each compute once. The pixels are the same (a test draws the figures
+    with and without this); 0.85x of a figure's CPU time.
+
+    ``fig``: the figure, modified until the returned function is called.
+    """
+    patched = []
+    for ax in fig.axes:
+        for axis in (ax.xaxis, ax.yaxis):
+            if not (hasattr(axis, "_update_ticks") and hasattr(axis, "_get_ticklabel_bboxes")):
+                continue  # another matplotlib: nothing to patch, the drawing as it comes
+            patched.append(axis)
+            update, boxes = axis._update_ticks, axis._get_ticklabel_bboxes
+            last: dict = {}
+
+            def state(axis=axis):
+                return (tuple(axis.get_view_interval()), tuple(axis.axes.bbox.bounds), axis.get_scale(),
+                        id(axis.major.locator), id(axis.major.formatter), id(axis.minor.locator),
+                        id(axis.minor.formatter), repr(getattr(axis, "_major_tick_kw", None)),
+                        repr(getattr(axis, "_minor_tick_kw", None)))
+
+            def update_once(update=update, state=state, last=last):
+                key = state()
+                if last.get("ticks_key") != key:
+                    last["ticks"] = update()
+                    last["ticks_key"] = key
+                return last["ticks"]
+
+            def boxes_once(ticks, renderer=None, boxes=boxes, state=state, last=last):
+                key = (state(), tuple(map(id, ticks)), id(renderer))
+                if last.get("boxes_key") != key:
+                    last["boxes"] = boxes(ticks, renderer)
+                    last["boxes_key"] = key
+                return last["boxes"]
+
+            axis._update_ticks, axis._get_ticklabel_bboxes = update_once, boxes_once
+
+    def restore():
+        for axis in patched:
+            del axis._update_ticks, axis._get_ticklabel_bboxes
+
+    return restore
+
+
+_PNG_LEVEL = 3  # zlib level: level 1 would be 0.9x the time at 2-4 % more bytes
+
+
+def _png_chunk(kind: bytes, data: bytes) -> bytes:
+    return struct.pack(">I", len(data)) + kind + data + struct.pack(">I", zlib.crc32(kind + data))
 
 
 def _write_png(fig: Figure, canvas: FigureCanvasAgg, path) -> None:
-    """Draw ``fig`` on its Agg ``canvas`` and write it to ``path`` as PNG (RGB when the figure is opaque)."""
+    """Draw ``fig`` on its Agg ``canvas`` and write it to ``path`` as PNG (RGB when the figure is opaque).
+
+    Every row gets the PNG 'Up' filter (the difference to the row above: plots are mostly rows that
+    repeat) and the rows go to zlib at level 3. Pillow's encoder tries the five filters on every row and
+    keeps the best; that search was half its time, for files 1-3 % smaller than these. 0.4-0.5x of
+    Pillow's encoding time; any PNG reader reads them (the tests read them with Pillow).
+
+    ``fig``: the figure; ``canvas``: its Agg canvas; ``path``: the file to write.
+    """
     canvas.draw()
     w, h = canvas.get_width_height(physical=True)
-    img = Image.frombuffer("RGBA", (w, h), canvas.buffer_rgba(), "raw", "RGBA", 0, 1)
-    if to_rgba(fig.get_facecolor())[3] == 1.0:
-        img = img.convert("RGB")
-    info = PngInfo()
-    info.add_text("Software", f"Matplotlib version{matplotlib.__version__}, https://matplotlib.org/")
-    img.save(path, format="png", compress_level=_PNG_LEVEL, dpi=(fig.dpi, fig.dpi), pnginfo=info)
+    rgba = np.asarray(canvas.buffer_rgba())
+    opaque = to_rgba(fig.get_facecolor())[3] == 1.0
+    rows = (rgba[..., :3] if opaque else rgba).reshape(h, -1)
+    filtered = np.empty((h, rows.shape[1] + 1), dtype=np.uint8)
+    filtered[:, 0] = 2  # filter type Up; the first row's 'above' is zeros
+    filtered[0, 1:] = rows[0]
+    np.subtract(rows[1:], rows[:-1], out=filtered[1:, 1:])  # modulo 256, as the filter defines
+    ppm = int(fig.dpi / 0.0254 + 0.5)  # pixels per metre
+    software = f"Matplotlib version{matplotlib.__version__}, https://matplotlib.org/".encode("latin-1")
+    with open(path, "wb") as fh:
+        fh.write(b"\x89PNG\r\n\x1a\n")
+        fh.write(_png_chunk(b"IHDR", struct.pack(">IIBBBBB", w, h, 8, 2 if opaque else 6, 0, 0, 0)))
+        fh.write(_png_chunk(b"tEXt", b"Software\0" + software))
+        fh.write(_png_chunk(b"pHYs", struct.pack(">IIB", ppm, ppm, 1)))
+        fh.write(_png_chunk(b"IDAT", zlib.compress(filtered, _PNG_LEVEL)))
+        fh.write(_png_chunk(b"IEND", b""))
 
 
 def _light_minor_ticks(fig: Figure):
@@ -614,7 +776,8 @@ def case_figures(result, out_dir, landscape=None, formats=("png", "svg"), progre
     for k, (kind, stem) in enumerate(stems.items()):
         if progress is not None:
             progress(k, len(stems))
-        paths += _save(build[kind](), out / stem, formats)
+        with _gc_paused():
+            paths += _save(build[kind](), out / stem, formats)
     if progress is not None:
         progress(len(stems), len(stems))
     return paths
