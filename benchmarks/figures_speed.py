@@ -16,6 +16,7 @@ Run:  python benchmarks/figures_speed.py [--job DIR] [--against REF] [--repeat N
 from __future__ import annotations
 
 import argparse
+import contextlib
 import importlib.util
 import json
 import os
@@ -156,9 +157,13 @@ def worker_tasks(data_file: Path, out: Path) -> None:
 
 
 def timed(draw, plots, out: Path) -> tuple[float, int]:
-    """CPU time [s] of ``draw`` with the module ``plots`` into ``out``, and the bytes written."""
+    """CPU time [s] of ``draw`` with the module ``plots`` into ``out``, and the bytes written. The figure is
+    built and written under the module's ``_gc_paused`` where it has one, as its ``case_figures`` and
+    ``verification_figures`` do."""
+    paused = getattr(plots, "_gc_paused", contextlib.nullcontext)
     t = time.process_time()
-    paths = draw(plots, out)
+    with paused():
+        paths = draw(plots, out)
     return time.process_time() - t, sum(p.stat().st_size for p in paths)
 
 

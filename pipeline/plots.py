@@ -34,7 +34,7 @@ from pathlib import Path
 import matplotlib
 import numpy as np
 from matplotlib import font_manager, ft2font
-from matplotlib.backends.backend_agg import FigureCanvasAgg
+from matplotlib.backends.backend_agg import FigureCanvasAgg, RendererAgg
 from matplotlib.collections import LineCollection
 from matplotlib.colors import BoundaryNorm, to_rgba
 from matplotlib.figure import Figure
@@ -503,7 +503,7 @@ def _save(fig: Figure, stem: Path, formats) -> list[Path]:
     """
     with _gc_paused():
         fig.set_dpi(DPI)
-        canvas = FigureCanvasAgg(fig)
+        canvas = _Canvas(fig)
         minor_ticks = _light_minor_ticks(fig)
         restore = _ticks_once(fig)
         try:
@@ -542,6 +542,50 @@ def _gc_paused():
         yield
     finally:
         gc.enable()
+
+
+class _Renderer(RendererAgg):
+    """matplotlib's Agg renderer, which also answers a font's line metrics (ascent, descent and line gap
+    [px] from its OS/2 or hhea table) once per font and size instead of for every text extent: matplotlib
+    3.11 asks for them each time a text is laid out, reading the tables anew (a Python dict built from the
+    font file per table and call); the values are those matplotlib computes itself (the same expression).
+    Older matplotlib versions do not ask."""
+
+    def __init__(self, width, height, dpi):
+        super().__init__(width, height, dpi)
+        self._line_metrics = {}
+
+    def _get_font_height_metrics(self, prop):
+        """(ascent, descent, line gap) [px] of the font ``prop`` at this renderer's dpi, as
+        ``matplotlib.text.Text._get_layout`` computes them (None, None, None: no such table)."""
+        known = self._line_metrics.get(prop)
+        if known is None:
+            known = (None, None, None)
+            font = font_manager.get_font(font_manager.fontManager._find_fonts_by_props(prop))
+            for table_name, gap, ascent, descent in (("OS/2", "sTypoLineGap", "sTypoAscender", "sTypoDescender"),
+                                                     ("hhea", "lineGap", "ascent", "descent")):
+                table = font.get_sfnt_table(table_name)
+                if table is None:
+                    continue
+                # the order of matplotlib's own expression, for the same bits
+                scale = 1 / font.get_sfnt_table("head")["unitsPerEm"] * prop.get_size_in_points() * self.dpi / 72
+                known = (table[ascent] * scale, -table[descent] * scale, table[gap] * scale)
+                break
+            self._line_metrics[prop.copy()] = known  # a copy: FontProperties is mutable
+        return known
+
+
+class _Canvas(FigureCanvasAgg):
+    """The Agg canvas, drawing with :class:`_Renderer`."""
+
+    def get_renderer(self):
+        """The canvas' renderer, made again when the figure's size or dpi changed (as matplotlib's own)."""
+        w, h = self.get_width_height(physical=True)
+        key = w, h, self.figure.dpi
+        if self._lastKey != key:
+            self.renderer = _Renderer(w, h, self.figure.dpi)
+            self._lastKey = key
+        return self.renderer
 
 
 class _FontsFromMemory(types.ModuleType):
@@ -926,12 +970,14 @@ def verification_figures(records: dict, out_dir, formats=("png", "svg"), progres
     for k, (manoeuvre, runs) in enumerate(records.items()):
         if progress is not None:
             progress(k, len(names))
-        fig = segments_figure(manoeuvre, runs) if _segmented(runs) else verification_figure(manoeuvre, runs)
-        paths += _save(fig, out / names[k], formats)
+        with _gc_paused():
+            fig = segments_figure(manoeuvre, runs) if _segmented(runs) else verification_figure(manoeuvre, runs)
+            paths += _save(fig, out / names[k], formats)
     if records:
         if progress is not None:
             progress(len(names) - 1, len(names))
-        paths += _save(verification_summary_figure(records), out / "verification_roll_summary", formats)
+        with _gc_paused():
+            paths += _save(verification_summary_figure(records), out / "verification_roll_summary", formats)
     if progress is not None:
         progress(len(names), len(names))
     return paths
@@ -1217,7 +1263,8 @@ def cross_fidelity_figures(block: dict, out_dir, stem: str, formats=("png",)) ->
     out_dir.mkdir(parents=True, exist_ok=True)
     paths = []
     for name, make in (("frf", cross_fidelity_frf_figure), ("changes", cross_fidelity_change_figure)):
-        paths += _save(make(block), out_dir / f"{stem}_cross_fidelity_{name}", formats)
+        with _gc_paused():
+            paths += _save(make(block), out_dir / f"{stem}_cross_fidelity_{name}", formats)
     return paths
 
 

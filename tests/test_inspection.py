@@ -337,3 +337,52 @@ def test_minor_ticks_of_log_axes_are_drawn_where_and_as_matplotlib_draws_them(tm
     # a grid line or tick mark out of place would differ by tens of levels along its length; the drawing
     # order moves a few anti-aliased pixels where the lines cross by a few levels
     assert differ.max() <= 8 and (differ > 0).mean() < 2e-4, ((differ > 0).sum(), differ.max())
+
+
+def test_figure_shortcuts_draw_the_same_pixels_and_leave_matplotlib_as_it_was(qc_linear, tmp_path, monkeypatch):
+    # _save computes each axis' ticks once per state, reads the fonts from memory, answers the fonts' line
+    # metrics once and writes the PNG itself: the pixels must be those of matplotlib's own path, the PNG
+    # must hold the canvas as drawn, and matplotlib's font objects must be its own again afterwards (a PDF
+    # needs a font's file name)
+    import contextlib
+
+    from matplotlib import font_manager
+    from PIL import Image
+
+    from pipeline import plots
+
+    data = inspection.frequency_responses(qc_linear, bands_per_octave=plots._BANDS)
+    hist = inspection.time_histories(qc_linear)
+    figures = {"bode": lambda: plots.bode_figure(qc_linear, data),
+               "time_histories": lambda: plots.time_histories_figure(qc_linear, hist)}
+    fast = {k: plots._save(make(), tmp_path / f"fast_{k}", ("png",))[0] for k, make in figures.items()}
+    assert font_manager._get_font is plots._ORIGINAL_GET_FONT and font_manager.ft2font is plots.ft2font
+    font = font_manager.get_font(font_manager.fontManager._find_fonts_by_props(font_manager.FontProperties()))
+    assert isinstance(font.fname, str)
+    monkeypatch.setattr(plots, "_ticks_once", lambda fig: lambda: None)
+    monkeypatch.setattr(plots, "_fonts_in_memory", contextlib.nullcontext)
+    monkeypatch.setattr(plots, "_Canvas", plots.FigureCanvasAgg)
+    monkeypatch.setattr(plots, "_gc_paused", contextlib.nullcontext)
+    for kind, make in figures.items():
+        fig = make()
+        (path,) = plots._save(fig, tmp_path / f"plain_{kind}", ("png",))
+        plain = np.asarray(Image.open(path).convert("RGB"))
+        assert np.array_equal(np.asarray(Image.open(fast[kind]).convert("RGB")), plain), kind
+        # the PNG is the canvas (RGB of an opaque figure, 150 dpi)
+        with Image.open(path) as img:
+            assert img.mode == "RGB" and round(img.info["dpi"][0]) == plots.DPI
+        assert np.array_equal(plain, np.asarray(fig.canvas.buffer_rgba())[..., :3])
+
+
+def test_png_of_a_transparent_figure_keeps_its_alpha(tmp_path):
+    from matplotlib.figure import Figure
+    from PIL import Image
+
+    from pipeline import plots
+
+    fig = Figure(figsize=(2.0, 1.5), facecolor=(1.0, 1.0, 1.0, 0.0))
+    fig.add_subplot().plot([0.0, 1.0], [1.0, 0.0])
+    (path,) = plots._save(fig, tmp_path / "clear", ("png",))
+    with Image.open(path) as img:
+        assert img.mode == "RGBA"
+        assert np.array_equal(np.asarray(img), np.asarray(fig.canvas.buffer_rgba()))

@@ -254,13 +254,17 @@ def _negated(ti: inputs.TrackInput) -> inputs.TrackInput:
     return inputs.TrackInput(dt=ti.dt, z=-ti.z, zd=-ti.zd)
 
 
-def _odd_frf(run, u: np.ndarray, y_plus: np.ndarray, fs: float):
+def _odd_frf(run, u: np.ndarray, y_plus: np.ndarray, fs: float, power: dict):
     """sweep_frf of the odd part (y(+u) - y(-u)) / 2 of the response: even-order distortion (the mean
     shift an asymmetric damper pumps up, its even harmonics) cancels; a linear response is unchanged.
-    Returns f [Hz], H and the input's energy spectrum |U(f)|^2 (the weights for band averaging)."""
+    Returns f [Hz], H and the input's energy spectrum |U(f)|^2 (the weights for band averaging), which
+    ``power`` keeps by input so that the other design's estimate on the same road reuses it."""
     y_minus = run()
     est = frf.sweep_frf(u, 0.5 * (y_plus - y_minus), fs)
-    return est.f, est.H, np.abs(np.fft.rfft(u)) ** 2
+    key = (u.size, u.tobytes())
+    if key not in power:
+        power[key] = np.abs(np.fft.rfft(u)) ** 2
+    return est.f, est.H, power[key]
 
 
 def band_average(f: np.ndarray, h: np.ndarray, weight: np.ndarray, f_min: float,
@@ -286,36 +290,49 @@ def band_average(f: np.ndarray, h: np.ndarray, weight: np.ndarray, f_min: float,
     return fb, hb.reshape(h.shape[:-1] + fb.shape)
 
 
-def _estimate(problem, p, road_phase: ChirpRoad, road_anti: ChirpRoad, t_total: float, dt: float, speed: float):
-    """Chirp estimates of one design: ({channel: complex H}, {channel: |U|^2}, f [Hz], the +u responses)."""
+def _chirp_tracks(model: str, road_phase: ChirpRoad, road_anti: ChirpRoad, t_total: float, dt: float,
+                  speed: float) -> dict:
+    """The chirp's track inputs (the same for every design): "phase" (the left track, under both wheels of
+    the half car) and, for the half car, "anti" (left and right tracks in antiphase)."""
+    tracks = {"phase": inputs.from_road(road_phase, speed, t_total, dt, "left")}
+    if model != "quarter":
+        tracks["anti"] = (inputs.from_road(road_anti, speed, t_total, dt, "left"),
+                          inputs.from_road(road_anti, speed, t_total, dt, "right"))
+    return tracks
+
+
+def _estimate(problem, p, tracks: dict, power: dict):
+    """Chirp estimates of one design on the ``tracks`` of :func:`_chirp_tracks` (``power``: the input
+    spectra already computed, by input): ({channel: complex H}, {channel: |U|^2}, f [Hz], the +u
+    responses)."""
     if problem.case.model == "quarter":
-        ti = inputs.from_road(road_phase, speed, t_total, dt, "left")
+        ti = tracks["phase"]
         r = quarter_car.simulate(p, ti)
 
         def minus():
             rm = quarter_car.simulate(p, _negated(ti))
             return np.vstack([rm["z_s"], rm["z_u"]])
 
-        f, h, power = _odd_frf(minus, r["z_r"], np.vstack([r["z_s"], r["z_u"]]), r.fs)
-        return {"body": h[0], "wheel": h[1]}, {"body": power, "wheel": power}, f, (r,)
-    left = inputs.from_road(road_phase, speed, t_total, dt, "left")
+        f, h, pw = _odd_frf(minus, r["z_r"], np.vstack([r["z_s"], r["z_u"]]), r.fs, power)
+        return {"body": h[0], "wheel": h[1]}, {"body": pw, "wheel": pw}, f, (r,)
+    left = tracks["phase"]
     r_phase = half_car.simulate(p, left, left)
 
     def minus_phase():
         rm = half_car.simulate(p, _negated(left), _negated(left))
         return np.vstack([rm["z_s"], rm["z_u"]])
 
-    f, h, power = _odd_frf(minus_phase, r_phase["z_rL"], np.vstack([r_phase["z_s"], r_phase["z_u"]]), r_phase.fs)
-    left_a = inputs.from_road(road_anti, speed, t_total, dt, "left")
-    right_a = inputs.from_road(road_anti, speed, t_total, dt, "right")
+    f, h, pw = _odd_frf(minus_phase, r_phase["z_rL"], np.vstack([r_phase["z_s"], r_phase["z_u"]]), r_phase.fs,
+                        power)
+    left_a, right_a = tracks["anti"]
     r_anti = half_car.simulate(p, left_a, right_a)
 
     def minus_anti():
         return half_car.simulate(p, _negated(left_a), _negated(right_a))["phi_s"]
 
     phi_r = (r_anti["z_rL"] - r_anti["z_rR"]) / (2.0 * p.tyre_half_track)
-    _, h_roll, power_roll = _odd_frf(minus_anti, phi_r, r_anti["phi_s"], r_anti.fs)
-    return ({"body": h[0], "wheel": h[1], "roll": h_roll}, {"body": power, "wheel": power, "roll": power_roll},
+    _, h_roll, pw_roll = _odd_frf(minus_anti, phi_r, r_anti["phi_s"], r_anti.fs, power)
+    return ({"body": h[0], "wheel": h[1], "roll": h_roll}, {"body": pw, "wheel": pw, "roll": pw_roll},
             f, (r_phase, r_anti))
 
 
@@ -400,9 +417,10 @@ def frequency_responses(result, f_range: tuple[float, float] = (0.1, 20.0), ampl
     runs = ("chirp",) if case.model == "quarter" else ("in phase", "antiphase")
     estimate, smoothed, analytic, linear, events, errors = {}, {"f": {}}, {}, {}, {}, {}
     f_band = None
+    tracks, spectra = _chirp_tracks(case.model, road, road_anti, t_total, case.dt, case.speed), {}
     for key, x in (("initial", result.start), ("optimum", result.x)):
         p = problem.params(x)
-        h, power, f, responses = _estimate(problem, p, road, road_anti, t_total, case.dt, case.speed)
+        h, power, f, responses = _estimate(problem, p, tracks, spectra)
         band = (f >= f_range[0]) & (f <= f_range[1])
         f_band = f[band]
         estimate[key] = {name: hk[band] for name, hk in h.items()}
