@@ -13,12 +13,13 @@ of its process meanwhile (the main process's includes its engine and scheduler t
 process's busy and idle time.
 
 ``--worker-nice N`` runs the job's local workers at niceness N instead of the job's 0 (the main process's
-priority), and ``--figures-during-cases`` sends each case's figure task to the workers as soon as the case
-is done instead of once the cases are done, to compare the variants on a given machine (not with
+priority), and ``--figures done`` / ``--figures "at once"`` send each case's figure task to the workers
+only once the cases are done / as soon as its case is done, instead of the job's "idle" (while the cases
+run, only when no full-car run waits or runs), to compare the variants on a given machine (not with
 ``--cold``).
 
 Run:  python benchmarks/pipeline_time.py [--cold] [--sequential] [--one-worker] [--repeat N] [--timeline]
-      [--worker-nice N] [--figures-during-cases]
+      [--worker-nice N] [--figures {idle,done,at once}]
 """
 
 from __future__ import annotations
@@ -132,15 +133,16 @@ def main():
     ap.add_argument("--timeline", action="store_true", help="print each job's schedule")
     ap.add_argument("--worker-nice", type=int, default=None,
                     help="the niceness of the job's local workers (default: the job's, 0)")
-    ap.add_argument("--figures-during-cases", action="store_true",
-                    help="send each case's figure task to the workers as soon as the case is done")
+    ap.add_argument("--figures", choices=("idle", "done", "at once"), default=None,
+                    help="when a case's figure task goes to the workers (pipeline.job._CaseFigures.SEND; "
+                         "default: the job's, idle)")
     args = ap.parse_args()
     from pipeline.job import _CaseFigures, _FullCarRuns
 
     if args.worker_nice is not None:
         _FullCarRuns.WORKER_NICE = args.worker_nice
-    if args.figures_during_cases:
-        _CaseFigures.DURING_CASES = True
+    if args.figures:
+        _CaseFigures.SEND = args.figures
     if args.cold:
         cold(args)
         return

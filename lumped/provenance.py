@@ -59,3 +59,17 @@ def source_digest() -> str:
                 h.update(str(p.relative_to(PROJECT_ROOT)).encode())
                 h.update(p.read_bytes())
     return h.hexdigest()
+
+
+def cache_folder(kind: str) -> Path:
+    """The machine's suspopt cache folder for ``kind`` (e.g. "numba": the workers' kernel cache seed,
+    "fits": the vehicle's damper fits): ``$SUSPOPT_CACHE_DIR/<kind>``, else the XDG cache folder's
+    ``suspopt/<kind>`` (``$XDG_CACHE_HOME``, by default ``~/.cache``). Read from the environment at each call.
+
+    ``kind``: the sub-folder's name.
+    """
+    import os
+
+    base = os.environ.get("SUSPOPT_CACHE_DIR") or os.path.join(
+        os.environ.get("XDG_CACHE_HOME") or os.path.expanduser("~/.cache"), "suspopt")
+    return Path(base) / kind

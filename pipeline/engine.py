@@ -105,9 +105,9 @@ def cores() -> int:
 
 def _cache_root() -> Path:
     """The per-machine seed of the workers' numba caches (XDG cache folder, or SUSPOPT_CACHE_DIR)."""
-    base = os.environ.get("SUSPOPT_CACHE_DIR") or os.path.join(
-        os.environ.get("XDG_CACHE_HOME") or os.path.expanduser("~/.cache"), "suspopt")
-    return Path(base) / "numba"
+    from lumped.provenance import cache_folder
+
+    return cache_folder("numba")
 
 
 def _copy_tree(src: Path, dst: Path) -> None:
@@ -561,6 +561,7 @@ class Batch:
         self.timings: dict[int, TaskTiming] = {}  # where and when each of them ran
         self._sent = threading.Event()  # set when the tasks are on the cluster (or sending them failed)
         self._error: BaseException | None = None
+        self._callbacks: list[Callable] = []  # called as each task finishes (add_done_callback)
 
     def _send(self) -> None:
         if self.done:  # cancelled before it could be sent (the engine was still starting)
@@ -576,12 +577,36 @@ class Batch:
                 # two workers, measured); a dict alone would be scattered per key
                 [shared] = client.scatter([shared], hash=False, broadcast=True)
             # keys carry the index, so a result is placed by its key whatever order the tasks finish in
-            self.futures = [client.submit(_run_task, self.fn, p, i, shared, key=f"suspopt-task-{i}-{tag}",
-                                          pure=False, priority=self.priority) for i, p in enumerate(self.payloads)]
+            futures = [client.submit(_run_task, self.fn, p, i, shared, key=f"suspopt-task-{i}-{tag}",
+                                     pure=False, priority=self.priority) for i, p in enumerate(self.payloads)]
+            with self.engine._lock:
+                self.futures = futures
+                callbacks = list(self._callbacks)
+            for fn in callbacks:
+                self._attach(fn)
         except BaseException as e:  # re-raised by gather, in the caller's thread
             self._error = e
         finally:
             self._sent.set()
+
+    def add_done_callback(self, fn: Callable) -> None:
+        """Call ``fn()`` (no argument) each time one of the batch's tasks finishes (done, failed or
+        cancelled), in a thread of the Dask client, not the caller's; for tasks not sent yet (the engine
+        still starting) from when they are sent. Nothing is called for a batch run in the calling process.
+
+        ``fn``: the function to call; it must be quick and must not raise.
+        """
+        if self.engine.serial:
+            return
+        with self.engine._lock:
+            self._callbacks.append(fn)
+            sent = self.futures is not None
+        if sent:
+            self._attach(fn)
+
+    def _attach(self, fn: Callable) -> None:
+        for f in self.futures:
+            f.add_done_callback(lambda _f, fn=fn: fn())
 
     @property
     def done(self) -> bool:

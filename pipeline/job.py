@@ -36,6 +36,7 @@ import dataclasses
 import json
 import math
 import os
+import threading
 import time
 from dataclasses import replace
 from pathlib import Path
@@ -505,6 +506,7 @@ def _run_stages(config: RunConfig, out: Path, state: _State, display, early_star
         stems[case.name] = names["cases"][entry]
     figures = _CaseFigures(config, out, state, display, full_car if early_start else None)
     full_car.on_record = figures.poll
+    full_car.on_run_done(figures.send_if_idle)
     cases_bar = display.bar("optimisation cases", total=len(config.cases))
     rows = {n: cases_bar.child(f"  case {n}", start=False) for n in cases}  # shown in the configured order
     remaining = case_order(config) if early_start else list(cases)
@@ -561,7 +563,7 @@ def _run_stages(config: RunConfig, out: Path, state: _State, display, early_star
         if early_start:  # the sets whose cases are all done: their full-car runs start now
             full_car.submit([s for s in build_sets(config, results, ready_only=True)
                              if s.name not in full_car.submitted])
-        if figures.DURING_CASES:
+        if figures.SEND == "at once":
             figures.send()  # after the runs: an idle worker takes a run first
         figures.poll()
         state.save()
@@ -654,12 +656,13 @@ def _run_stages(config: RunConfig, out: Path, state: _State, display, early_star
 
 class _CaseFigures:
     """The inspection figures of the cases whose figures are drawn after the case (early start): as tasks on
-    the engine's local workers when it has two or more (sent once the cases are done, or with
-    ``DURING_CASES`` as soon as each case is, at a priority below the full-car runs, so a worker takes one
-    only when no run waits), else in this process
-    (:meth:`draw_here`, while the full car runs or a kernel compiles). A case's figures are listed (in its
-    ``result.json`` and the summary) once they are written; those submitted are expected outputs, so an
-    interrupted run lists what it did not write.
+    the engine's local workers when it has two or more, else in this process (:meth:`draw_here`, while the
+    full car runs or a kernel compiles). A finished case's figure task goes to the workers (``SEND``) while
+    the cases run only when no full-car run waits or runs, and no more than ``IDLE_TASKS`` at a time
+    (:meth:`send_if_idle`, called as each run or figure task finishes), and every remaining one once the
+    cases are done, always at a priority below the full-car runs (a run submitted meanwhile takes a free
+    worker first). A case's figures are listed (in its ``result.json`` and the summary) once they are
+    written; those added are expected outputs, so an interrupted run lists what it did not write.
 
     ``config``: the run configuration; ``out``: the output folder; ``state``: the run's summary state;
     ``display``: the progress display; ``full_car``: the job's full-car runs, whose engine takes the
@@ -667,12 +670,16 @@ class _CaseFigures:
     """
 
     PRIORITY = -1  # Dask priority of a figure task (the full-car runs have 0)
-    # Whether a case's figure task goes to the workers as soon as the case is done (True) or once the
-    # cases are done (False). Measured under load (docs/performance.md, "The schedule of suspopt run"),
-    # workers drawing figures beside the cases took the cores the cases' landscapes use and lengthened
-    # the main process's chain, the job's critical path, by more than the figures saved; sent after the
-    # cases, they are drawn by the two workers and this process at once while the last runs finish.
-    DURING_CASES = False
+    # When a finished case's figure task goes to the workers: "idle" while the cases run only when no
+    # full-car run waits or runs (the workers would idle otherwise), at most IDLE_TASKS at a time; "done"
+    # once the cases are done; "at once" as soon as its case is done. Measured under load
+    # (docs/performance.md, "The schedule of suspopt run"), workers drawing figures beside the runs took
+    # the cores the cases' landscapes use and lengthened the main process's chain, the job's critical
+    # path, by more than the figures saved; "idle" uses only the time the workers have no run for.
+    SEND = "idle"
+    # figure tasks in flight while the cases run (None: one less than the workers that have a core each,
+    # at least one, so that the main process keeps a core: its cases are the job's critical path)
+    IDLE_TASKS: int | None = None
 
     def __init__(self, config: RunConfig, out: Path, state: _State, display, full_car: _FullCarRuns | None):
         self.config, self.out, self.state, self.display = config, out, state, display
@@ -683,6 +690,12 @@ class _CaseFigures:
         self.tasks: list[tuple] = []  # (batch, the same) on the workers, not recorded yet
         self.to_send: list[tuple] = []  # (payload, the same) for the workers, not sent yet (send)
         self.claim = f"{os.getpid()}-{time.time_ns()}"  # this job's claims (pipeline.case_job.claim_figures)
+        self.full_car = full_car
+        if self.engine is not None:
+            from pipeline.engine import cores
+
+            self.idle_tasks = self.IDLE_TASKS or max(1, min(self.engine.workers, cores()) - 1)
+        self.cases_done = False  # set by send(): from then on every figure task goes at once
 
     def add(self, name: str, result: CaseResult, doc: dict, rel: str, inputs: str) -> None:
         """Draw the figures of case ``name`` (its ``result`` and result document ``doc``, in folder ``rel`` of
@@ -699,16 +712,43 @@ class _CaseFigures:
             return
         from pipeline.case_job import figures_payload
 
-        self.to_send.append((figures_payload(result, self.out / rel, self.config.vehicle or None, formats,
-                                             self.claim), item))
+        payload = figures_payload(result, self.out / rel, self.config.vehicle or None, formats, self.claim)
+        with self.full_car.lock:
+            self.to_send.append((payload, item))
+        if self.SEND == "idle":
+            self.send_if_idle()
 
     def send(self) -> None:
-        """Submit the figure tasks added since the last call to the workers."""
+        """Submit the figure tasks added and not sent yet to the workers (the cases are done)."""
         from pipeline.case_job import figures_task
 
-        for payload, item in self.to_send:
-            self.tasks.append((self.engine.submit(figures_task, [payload], priority=self.PRIORITY), item))
-        self.to_send.clear()
+        if self.engine is None:
+            return
+        with self.full_car.lock:
+            self.cases_done = True
+            if self.full_car.closing:
+                return
+            for payload, item in self.to_send:
+                self.tasks.append((self.engine.submit(figures_task, [payload], priority=self.PRIORITY), item))
+            self.to_send.clear()
+
+    def send_if_idle(self) -> None:
+        """While the cases run (``SEND`` "idle"): submit the first figure task not sent yet if no full-car
+        run waits or runs and fewer than ``IDLE_TASKS`` figure tasks are in flight. Called in this process
+        when a case is done and in a thread of the Dask client as each run or figure task finishes."""
+        from pipeline.case_job import figures_task
+
+        if self.engine is None or self.SEND != "idle":
+            return
+        with self.full_car.lock:
+            if self.cases_done or self.full_car.closing or not self.to_send:
+                return
+            if sum(not batch.finished for batch, _ in self.tasks) >= self.idle_tasks or self.full_car.busy():
+                return
+            payload, item = self.to_send.pop(0)
+            batch = self.engine.submit(figures_task, [payload], priority=self.PRIORITY)
+            self.tasks.append((batch, item))
+        batch.add_done_callback(self.send_if_idle)
 
     def steal_one(self) -> bool:
         """Draw here the figures of the first case whose figures no worker has started (this process would
@@ -716,24 +756,35 @@ class _CaseFigures:
         from pipeline.case_job import claim_figures
 
         self.poll()
-        for k, (batch, item) in enumerate(self.tasks):
+        for batch, item in self._sent():
             if claim_figures(self.out / item[3], self.claim):
                 batch.cancel()
-                del self.tasks[k]
+                with self.full_car.lock:
+                    self.tasks.remove((batch, item))
                 self._draw(item)
                 return True
         return False
 
+    def _sent(self) -> list[tuple]:
+        """The figure tasks sent and not recorded yet (a copy: send_if_idle adds to them from another
+        thread)."""
+        if self.full_car is None:
+            return list(self.tasks)
+        with self.full_car.lock:
+            return list(self.tasks)
+
     def poll(self) -> None:
         """Record the figures the workers have written since the last call (without waiting)."""
-        for batch, item in self.tasks:
+        for batch, item in self._sent():
             batch.poll(lambda i, res, item=item, batch=batch: self._record(item, res, batch.timings.get(i)))
-        self.tasks = [(b, item) for b, item in self.tasks if not b.done]
+            if batch.done:
+                with self.full_car.lock:
+                    self.tasks.remove((batch, item))
 
     def gather(self) -> None:
         """Wait for the figures still drawn on the workers and record them."""
         self.send()
-        for batch, item in self.tasks:
+        for batch, item in self._sent():
             batch.gather(lambda i, res, item=item, batch=batch: self._record(item, res, batch.timings.get(i)))
         self.tasks = []
 
@@ -841,6 +892,10 @@ class _FullCarRuns:
         self.waited = 0.0  # s, this process's time waiting for the runs
         self.run_seconds: dict[str, float] = {}  # s, the runs' own wall times in their workers, by kind
         self.on_record = None  # called after each run is recorded (e.g. to record figures drawn meanwhile)
+        self._on_done: list = []  # called (in a thread of the Dask client) as each run finishes
+        # guards what the job's threads share: the figure tasks (_CaseFigures), ``closing``
+        self.lock = threading.Lock()
+        self.closing = False  # the engine is closing: nothing more is sent to it
 
     def inputs(self, task: dict) -> str:
         """The digest of what a run ``task`` depends on (all but its output path and the vehicle file's
@@ -892,7 +947,23 @@ class _FullCarRuns:
         for batch, priority in ((rides, self.RIDE_PRIORITY), (tasks, 0)):
             if batch:
                 self.batches.append((batch, self.engine.submit(_verify_task, batch, priority=priority)))
+                for fn in self._on_done:
+                    self.batches[-1][1].add_done_callback(fn)
         state.save()
+
+    def on_run_done(self, fn) -> None:
+        """Call ``fn()`` each time one of the runs submitted so far or later finishes, in a thread of the Dask
+        client (:meth:`pipeline.engine.Batch.add_done_callback`).
+
+        ``fn``: the function to call (quick, not raising).
+        """
+        self._on_done.append(fn)
+        for _, batch in list(self.batches):
+            batch.add_done_callback(fn)
+
+    def busy(self) -> bool:
+        """Whether a submitted run waits or runs (has not finished), from any thread."""
+        return not all(batch.finished for _, batch in list(self.batches))
 
     def finished(self, ride: bool) -> bool:
         """Whether every submitted ride run (``ride``) or verification run has finished (without waiting)."""
@@ -964,6 +1035,8 @@ class _FullCarRuns:
         return float(sum(t.duration for t in self.engine.timings))
 
     def close(self) -> None:
+        with self.lock:
+            self.closing = True
         self.engine.close()
 
 

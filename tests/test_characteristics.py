@@ -1,6 +1,7 @@
 """Characteristics: force laws, eq. 25 scaling, the eq. 26 fit, and the compiled evaluation."""
 
 import math
+from pathlib import Path
 
 import numpy as np
 import pytest
@@ -190,3 +191,111 @@ def test_hermite_cells_are_the_hermite_cubic():
     basis = ((2 * t3 - 3 * t2 + 1) * f[:-1] + (t3 - 2 * t2 + t) * h * d[:-1] + (-2 * t3 + 3 * t2) * f[1:]
              + (t3 - t2) * h * d[1:])
     np.testing.assert_allclose(c[:, 0] + t * c[:, 1] + t2 * c[:, 2] + t3 * c[:, 3], basis, rtol=1e-12)
+
+
+# --- the disk cache of the damper fits (every process of a job loads the vehicle and fitted its dampers)
+
+def _curve(scale: float = 1.0):
+    true = _synthetic_damper()
+    v = np.concatenate([np.linspace(-1.5, -0.02, 12), [0.0], np.linspace(0.02, 1.5, 12)])
+    return v, np.array([scale * true.force(x) for x in v])
+
+
+@pytest.fixture
+def fit_cache(tmp_path, monkeypatch):
+    """An empty fit cache folder, the in-process cache cleared, and a count of the branch fits made."""
+    from lumped.vehicle import characteristics
+
+    monkeypatch.setenv("SUSPOPT_CACHE_DIR", str(tmp_path))
+    characteristics._fit_branches.cache_clear()
+    calls = []
+    real = characteristics._fit_branch
+    monkeypatch.setattr(characteristics, "_fit_branch", lambda v, f: calls.append(1) or real(v, f))
+    yield tmp_path / "fits", calls
+    characteristics._fit_branches.cache_clear()
+
+
+def _same_bits(a: ExpDamper, b: ExpDamper) -> bool:
+    return all(getattr(getattr(a, s), n).hex() == getattr(getattr(b, s), n).hex()
+               for s in ("compression", "extension") for n in ("A", "k", "B", "q")) \
+        and (a.v_min, a.v_max) == (b.v_min, b.v_max) and a.fit == b.fit
+
+
+def test_the_disk_cache_of_a_fit_gives_the_same_bits_without_fitting(fit_cache):
+    from lumped.vehicle import characteristics
+
+    folder, calls = fit_cache
+    v, f = _curve()
+    fitted = fit_exp_damper(v, f, disk_cache=True)  # a miss: fitted and kept
+    assert len(calls) == 2 and len(list(folder.glob("*.json"))) == 1
+    characteristics._fit_branches.cache_clear()  # as a new process would
+    cached = fit_exp_damper(v, f, disk_cache=True)
+    assert len(calls) == 2  # a hit: no fit
+    assert _same_bits(cached, fitted) and cached == fitted
+    assert _same_bits(fitted, fit_exp_damper(v, f))  # the same as without the cache (in-process cache cleared)
+
+
+def test_a_corrupt_or_foreign_fit_cache_entry_is_fitted_again(fit_cache):
+    import json
+
+    from lumped.vehicle import characteristics
+
+    folder, calls = fit_cache
+    v, f = _curve()
+    fitted = fit_exp_damper(v, f, disk_cache=True)
+    [entry] = folder.glob("*.json")
+    good = entry.read_text()
+    doc = json.loads(good)
+    doc["force"][3] = (2.0 * float.fromhex(doc["force"][3])).hex()  # an entry for another curve
+    for bad in (good[: len(good) // 2], json.dumps(doc),
+                json.dumps({**json.loads(good), "compression": {"A": "0x1p0"}})):
+        entry.write_text(bad)
+        characteristics._fit_branches.cache_clear()
+        n = len(calls)
+        again = fit_exp_damper(v, f, disk_cache=True)
+        assert len(calls) == n + 2 and _same_bits(again, fitted)
+        assert entry.read_text() == good  # rewritten whole
+    entry.write_text(good)
+
+
+def test_a_changed_curve_is_a_miss_of_the_fit_cache(fit_cache):
+    from lumped.vehicle import characteristics
+
+    folder, calls = fit_cache
+    v, f = _curve()
+    fit_exp_damper(v, f, disk_cache=True)
+    characteristics._fit_branches.cache_clear()
+    f2 = f.copy()
+    f2[-1] = np.nextafter(f2[-1], np.inf)  # one bit of one point
+    other = fit_exp_damper(v, f2, disk_cache=True)
+    assert len(calls) == 4 and len(list(folder.glob("*.json"))) == 2
+    characteristics._fit_branches.cache_clear()
+    assert _same_bits(fit_exp_damper(v, f2, disk_cache=True), other) and len(calls) == 4
+
+
+def test_the_fit_cache_key_follows_the_fit_code(fit_cache, monkeypatch, tmp_path):
+    from lumped.vehicle import characteristics
+
+    v, f = _curve()
+    key = characteristics._fit_cache_file(tuple(v.tolist()), tuple(f.tolist()))
+    changed = tmp_path / "characteristics.py"
+    changed.write_text(Path(characteristics.__file__).read_text() + "\n# changed\n")
+    monkeypatch.setattr(characteristics, "__file__", str(changed))
+    assert characteristics._fit_cache_file(tuple(v.tolist()), tuple(f.tolist())) != key
+
+
+def test_the_vehicle_loader_keeps_its_damper_fits_on_disk(fit_cache):
+    from lumped.vehicle.description import load_vehicle
+
+    folder, calls = fit_cache
+    first = load_vehicle()
+    assert calls and list(folder.glob("*.json"))
+    from lumped.vehicle import characteristics
+
+    characteristics._fit_branches.cache_clear()
+    n = len(calls)
+    again = load_vehicle()
+    assert len(calls) == n
+    for axle in ("front", "rear"):
+        a, b = getattr(again, axle), getattr(first, axle)
+        assert _same_bits(a.damper_nonlinear, b.damper_nonlinear) and a.damper == b.damper

@@ -242,9 +242,9 @@ def test_the_schedule_runs_each_set_as_soon_as_its_cases_are_done(quick_job):
     """With early start the cases run in the order the sets need them (the linear optimum's two cases
     first, then the nonlinear optimum's, hc_nonlinear before hc_roll, which starts from it), each set's
     full-car runs are submitted as soon as its cases are done, and every case's figures are drawn off the
-    main process's chain of cases: by an engine worker after the case, or by the main process once the
-    cases are done (a figure task no worker had started), listed in result.json and the summary once
-    written."""
+    main process's chain of cases: by an engine worker after the case (while the cases run only when no
+    run waits or runs, one figure task at a time), or by the main process once the cases are done (a
+    figure task no worker had started), listed in result.json and the summary once written."""
     out, doc, _, events = quick_job
     main = [e for e in events if e["where"] == "main"]
     cases = [e for e in main if e["what"].startswith("case ")]
@@ -268,6 +268,11 @@ def test_the_schedule_runs_each_set_as_soon_as_its_cases_are_done(quick_job):
     assert len(runs) == 3 and all(e["where"].startswith("worker ") for e in runs)
     drawn = {e["what"][8:]: e for e in events if e["what"].startswith("figures ")}
     assert set(drawn) == set(at)
+    # while the cases ran, a worker took a figure task only when no run waited or ran, one at a time
+    early = [e for e in drawn.values() if e["start"] < cases[-1]["end"]]
+    for e in early:
+        assert not [r for r in runs if r["start"] + 0.05 < e["start"] < r["end"] - 0.05], (e, runs)
+        assert not [f for f in early if f is not e and f["start"] <= e["start"] < f["end"] - 0.05], (e, early)
     for name, e in drawn.items():
         assert e["start"] >= at[name]["end"], (name, e)
         assert e["where"].startswith("worker ") or e["start"] >= cases[-1]["end"], (name, e)

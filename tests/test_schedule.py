@@ -121,3 +121,86 @@ def test_a_workers_case_figures_are_the_ones_drawn_in_process(tmp_path):
     for f in drawn["files"]:
         assert (tmp_path / "there" / f).read_bytes() == (tmp_path / "here" / f).read_bytes(), f
     assert again == {"claimed_elsewhere": True}
+
+
+class _StubBatch:
+    """A stand-in for an engine batch of one task: finished when told, then calls its done callbacks."""
+
+    def __init__(self, name):
+        self.name, self.finished, self.done, self.callbacks = name, False, False, []
+
+    def add_done_callback(self, fn):
+        self.callbacks.append(fn)
+
+    def finish(self):
+        self.finished = True
+        for fn in self.callbacks:
+            fn()
+
+    def poll(self, on_result=None):
+        return 0
+
+
+class _StubEngine:
+    """A local engine of two workers that records what is submitted to it."""
+
+    scheduler, workers, started = None, 2, True
+
+    def __init__(self):
+        self.sent = []
+
+    def submit(self, fn, payloads, shared=None, priority=0):
+        batch = _StubBatch(payloads[0])
+        self.sent.append((fn.__name__, payloads[0], priority, batch))
+        return batch
+
+
+class _StubRuns:
+    """The job's full-car runs as _CaseFigures sees them: their engine, lock and whether a run waits or runs."""
+
+    def __init__(self):
+        import threading
+
+        self.engine, self.lock, self.closing, self.runs = _StubEngine(), threading.Lock(), False, []
+
+    def busy(self):
+        return not all(b.finished for b in self.runs)
+
+
+def test_a_case_figure_task_goes_to_the_workers_only_while_no_run_waits():
+    """While the cases run, a finished case's figure task is sent only when no full-car run waits or
+    runs, one at a time (the main process keeps a core), each at a priority below the runs; the next is
+    sent when one finishes and the runs are still idle; once the cases are done every remaining one goes;
+    nothing is sent to an engine that is closing."""
+    from pipeline.job import _CaseFigures
+
+    runs = _StubRuns()
+    figures = _CaseFigures(None, None, None, None, runs)
+    assert figures.SEND == "idle" and figures.idle_tasks == 1
+    figures.to_send = [(f"case {k}", ("item", k)) for k in range(4)]
+    runs.runs = [_StubBatch("run 0")]
+    figures.send_if_idle()
+    assert runs.engine.sent == []  # a run waits or runs
+    runs.runs[0].finish()
+    figures.send_if_idle()  # (called as each run finishes)
+    figures.send_if_idle()
+    assert [(fn, p, prio) for fn, p, prio, _ in runs.engine.sent] == [("figures_task", "case 0", -1)]
+    runs.runs.append(_StubBatch("run 1"))  # a set's runs submitted while the figures are drawn
+    runs.engine.sent[0][3].finish()  # the figure task's own callback: a run waits, so nothing goes
+    assert len(runs.engine.sent) == 1
+    runs.runs[1].finish()
+    figures.send_if_idle()
+    assert [p for _, p, _, _ in runs.engine.sent] == ["case 0", "case 1"]
+    runs.engine.sent[1][3].finish()  # no run: the next one goes at once
+    assert [p for _, p, _, _ in runs.engine.sent] == ["case 0", "case 1", "case 2"]
+    figures.send()  # the cases are done: the rest at once, whatever is in flight
+    assert [p for _, p, _, _ in runs.engine.sent] == ["case 0", "case 1", "case 2", "case 3"]
+    assert all(prio == _CaseFigures.PRIORITY < 0 for _, _, prio, _ in runs.engine.sent)
+    assert [item for _, item in figures.tasks] == [("item", k) for k in range(4)]
+    closing = _StubRuns()
+    late = _CaseFigures(None, None, None, None, closing)
+    late.to_send = [("case 9", ("item", 9))]
+    closing.closing = True
+    late.send_if_idle()
+    late.send()
+    assert closing.engine.sent == []

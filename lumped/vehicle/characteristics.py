@@ -381,17 +381,88 @@ def _fit_branch(v: np.ndarray, f: np.ndarray) -> ExpBranch:
 
 
 @lru_cache(maxsize=32)
-def _fit_branches(v: tuple[float, ...], f: tuple[float, ...]) -> ExpDamper:
+def _fit_branches(v: tuple[float, ...], f: tuple[float, ...], disk: bool = False) -> ExpDamper:
     """The two branch fits of :func:`fit_exp_damper` (checked data), cached: every case loads the vehicle,
-    and these least-squares fits from several starting points took two thirds of a case's run time."""
+    and these least-squares fits from several starting points took two thirds of a case's run time. With
+    ``disk`` the fit is also kept on disk for every later process of the machine (:func:`_fit_cache_file`)."""
+    path = _fit_cache_file(v, f) if disk else None
+    if path is not None:
+        damper = _read_fit(path, v, f)
+        if damper is not None:
+            return damper
     va, fa = np.array(v), np.array(f)
     comp, ext = va > 0.0, va < 0.0
-    return ExpDamper(compression=_fit_branch(va[comp], fa[comp]), extension=_fit_branch(va[ext], fa[ext]),
-                     v_min=float(va.min()), v_max=float(va.max()))
+    damper = ExpDamper(compression=_fit_branch(va[comp], fa[comp]), extension=_fit_branch(va[ext], fa[ext]),
+                       v_min=float(va.min()), v_max=float(va.max()))
+    if path is not None:
+        _write_fit(path, v, f, damper)
+    return damper
+
+
+FIT_CACHE_SCHEMA = "suspopt.exp-damper-fit/1"
+
+
+def _fit_cache_file(v: tuple[float, ...], f: tuple[float, ...]) -> Path:
+    """Where the disk cache keeps the fit of the curve (``v`` [m/s], ``f`` [N]): a file under the machine's
+    suspopt cache folder (:func:`lumped.provenance.cache_folder`) named by a digest of the curve's exact
+    values and of the fit code (this module's source, numpy's and scipy's versions), so a changed curve or
+    a changed fit is a miss, never a stale hit."""
+    import hashlib
+
+    import scipy
+
+    from lumped.provenance import cache_folder
+
+    h = hashlib.sha256(Path(__file__).read_bytes())
+    h.update(f"{np.__version__} {scipy.__version__}".encode())
+    h.update(np.array(v, dtype=np.float64).tobytes() + b"|" + np.array(f, dtype=np.float64).tobytes())
+    return cache_folder("fits") / f"exp-damper-{h.hexdigest()[:32]}.json"
+
+
+def _branch_hex(b: ExpBranch) -> dict:
+    return {name: float(getattr(b, name)).hex() for name in ("A", "k", "B", "q")}
+
+
+def _read_fit(path: Path, v: tuple[float, ...], f: tuple[float, ...]) -> ExpDamper | None:
+    """The fit kept in ``path`` for the curve ``v`` [m/s], ``f`` [N] (its floats stored exactly, as hex), or
+    None when there is none or it is unreadable, for another curve or not a valid damper (then refitted)."""
+    import json
+
+    try:
+        doc = json.loads(path.read_text())
+        if doc.get("schema") != FIT_CACHE_SCHEMA or doc.get("n_points") != len(v) \
+                or [float.fromhex(x) for x in doc["velocity"]] != list(v) \
+                or [float.fromhex(x) for x in doc["force"]] != list(f):
+            return None
+        branches = {side: ExpBranch(**{k: float.fromhex(doc[side][k]) for k in ("A", "k", "B", "q")})
+                    for side in ("compression", "extension")}
+        return ExpDamper(compression=branches["compression"], extension=branches["extension"],
+                         v_min=float(min(v)), v_max=float(max(v)))
+    except (OSError, ValueError, TypeError, KeyError, AttributeError, FitError):
+        return None
+
+
+def _write_fit(path: Path, v: tuple[float, ...], f: tuple[float, ...], damper: ExpDamper) -> None:
+    """Keep the fit ``damper`` of the curve ``v`` [m/s], ``f`` [N] in ``path`` (through a temporary name and a
+    rename, so a concurrent reader sees the whole file or none); a folder that cannot be written only
+    means the next process fits again."""
+    import json
+    import os
+
+    doc = {"schema": FIT_CACHE_SCHEMA, "n_points": len(v), "velocity": [float(x).hex() for x in v],
+           "force": [float(x).hex() for x in f], "compression": _branch_hex(damper.compression),
+           "extension": _branch_hex(damper.extension)}
+    tmp = path.with_name(f"{path.name}.{os.getpid()}.tmp")
+    try:
+        path.parent.mkdir(parents=True, exist_ok=True)
+        tmp.write_text(json.dumps(doc))
+        os.replace(tmp, path)
+    except OSError:
+        tmp.unlink(missing_ok=True)
 
 
 def fit_exp_damper(velocity, force, max_relative_rms: float = 0.02,
-                   max_relative_error: float = 0.05) -> ExpDamper:
+                   max_relative_error: float = 0.05, disk_cache: bool = False) -> ExpDamper:
     """Fit the paper's damper function (eq. 2, 26) to curve data, each operating mode separately.
 
     velocity [m/s] (compression positive) and force [N] must include both signs. The fit is rejected with
@@ -400,7 +471,10 @@ def fit_exp_damper(velocity, force, max_relative_rms: float = 0.02,
     monotone over its data range. The returned damper carries its :class:`FitReport`.
 
     ``velocity``: damper velocities of the curve data [m/s]; ``force``: the forces [N]; ``max_relative_rms``,
-    ``max_relative_error``: the acceptance limits [-] as fractions of the largest |force| (default 2 % and 5 %).
+    ``max_relative_error``: the acceptance limits [-] as fractions of the largest |force| (default 2 % and 5 %);
+    ``disk_cache``: keep the fit on disk for every later process of this machine (the vehicle loader's
+    curves: each process of a job loads the vehicle, and the fits took 0.56 CPU-s of a worker's start);
+    the result is the same to the last bit, and a changed curve or fit code is fitted again.
     """
     v = np.asarray(velocity, dtype=float)
     f = np.asarray(force, dtype=float)
@@ -415,7 +489,7 @@ def fit_exp_damper(velocity, force, max_relative_rms: float = 0.02,
                        f"to fit 4 coefficients; got {int(comp.sum())} and {int(ext.sum())}")
     if np.any(np.abs(f[v == 0.0]) > 1e-9 * max(1.0, float(np.max(np.abs(f))))):
         raise FitError("a damper curve must pass through F = 0 at v = 0")
-    damper = _fit_branches(tuple(v.tolist()), tuple(f.tolist()))
+    damper = _fit_branches(tuple(v.tolist()), tuple(f.tolist()), disk_cache)
     res = np.array([damper.force(vi) for vi in v]) - f
     report = FitReport(rms_residual=float(np.sqrt(np.mean(res ** 2))), max_residual=float(np.max(np.abs(res))),
                        force_range=float(np.max(np.abs(f))), n_points=int(v.size))

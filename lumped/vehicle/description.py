@@ -703,7 +703,7 @@ class _Builder:
         if isinstance(t, ExpFitDamperTable):
             v, f = read_curve(self.path.parent / t.curve)
             try:
-                return fit_exp_damper(v * t.velocity_scale.value, f * t.force_scale.value)
+                return fit_exp_damper(v * t.velocity_scale.value, f * t.force_scale.value, disk_cache=True)
             except FitError as e:
                 # the curve itself is usable as it is: say how
                 self.fail(where, f"{t.curve}: {e}; if the measured curve is right, use it as a look-up table "
