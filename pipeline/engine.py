@@ -131,6 +131,27 @@ def _copy_tree(src: Path, dst: Path) -> None:
 KERNEL_PACKAGES = ("lumped", "fullcar_bullet")
 
 
+def _kernel_subpaths() -> list[str]:
+    """The folders, in ``NUMBA_CACHE_DIR``'s layout, that hold the caches of this installation's kernels
+    (one per source folder of :data:`KERNEL_PACKAGES`). The machine's seed also holds those of every other
+    installation and version that ran on it (121 MB in 2,549 files on the project's shared machine, which
+    every worker copied and compared: 5 s of wall time and 1 CPU-s under the seed's lock); a worker needs
+    only these."""
+    import importlib.util
+
+    from numba.core.caching import _CacheLocator
+
+    subs = []
+    for package in KERNEL_PACKAGES:
+        spec = importlib.util.find_spec(package)
+        for root in (spec.submodule_search_locations or []) if spec else []:
+            for folder in [Path(root), *sorted(p for p in Path(root).rglob("*") if p.is_dir())]:
+                if "__pycache__" not in folder.parts and any(folder.glob("*.py")):
+                    # numba names a source folder's cache folder after the folder alone
+                    subs.append(_CacheLocator.get_suitable_cache_subpath(str(folder / "x.py")))
+    return subs
+
+
 def _fresh_index(index: Path, source: Path) -> bool:
     """Whether numba's cache index ``index`` was written by this numba for ``source`` as it is now (numba's
     own test when it loads: the numba version and a stamp of the source file) and names at least one
@@ -266,17 +287,59 @@ class WorkerSetup(WorkerPlugin):
             return
         seed = _cache_root()
         seed.mkdir(parents=True, exist_ok=True)
+        stamp = seed / f".warm-{_warm_stamp(self.warm)}"
         with open(seed / ".lock", "w") as lock:
             # one worker of this machine at a time: copy the seed, compile what is missing (into this
-            # worker's own folder only), give the new files back to the seed
+            # worker's own folder only), give the new files back to the seed; when an earlier warm-up of
+            # this code found every kernel in the seed (its stamp), the warm-up only loads them, beside
+            # the other workers' (3 s of each worker's start on the project's machine)
             fcntl.flock(lock, fcntl.LOCK_EX)
             try:
-                _copy_tree(seed, local)
+                for sub in _kernel_subpaths():
+                    if (seed / sub).is_dir():
+                        _copy_tree(seed / sub, local / sub)
                 _copy_source_caches(local)
+                loads_only = stamp.is_file()
+                if loads_only:
+                    fcntl.flock(lock, fcntl.LOCK_UN)
+                before = _listing(local)
                 _resolve(self.warm)()
-                _copy_tree(local, seed)
+                compiled = _listing(local) != before
+                if compiled or not loads_only:
+                    if loads_only:  # the seed lacked a kernel after all: give it back
+                        fcntl.flock(lock, fcntl.LOCK_EX)
+                    _copy_tree(local, seed)
+                    if not compiled:
+                        try:
+                            stamp.touch()
+                        except OSError:  # a seed that cannot be written: the workers warm up one by one
+                            pass
             finally:
                 fcntl.flock(lock, fcntl.LOCK_UN)
+
+
+def _listing(folder: Path) -> dict[str, tuple[int, int]]:
+    """The files under ``folder`` with their size and modification time [ns]: what a warm-up wrote."""
+    return {str(f): (st.st_size, st.st_mtime_ns) for f in folder.rglob("*") if f.is_file() and (st := f.stat())}
+
+
+def _warm_stamp(warm: str) -> str:
+    """A digest of what decides which kernels the warm-up ``warm`` ("module:function") compiles: numba's
+    version and the path, size and modification time of every source file of :data:`KERNEL_PACKAGES`
+    (numba's own test of a cache entry's freshness)."""
+    import hashlib
+    import importlib.util
+
+    import numba
+
+    h = hashlib.sha256(f"{numba.__version__} {warm}".encode())
+    for package in KERNEL_PACKAGES:
+        spec = importlib.util.find_spec(package)
+        for root in (spec.submodule_search_locations or []) if spec else []:
+            for f in sorted(Path(root).rglob("*.py")):
+                st = f.stat()
+                h.update(f"{f.resolve()} {st.st_size} {st.st_mtime_ns}\n".encode())
+    return h.hexdigest()[:32]
 
 
 def _resolve(path: str) -> Callable:

@@ -81,3 +81,73 @@ for loop in (kernels.quarter_car_rk4, kernels.half_car_rk4):
 """
     calls = _python(["-c", code, "quarter", "half"], str(tmp_path / "numba")).split()
     assert len(calls) == 2 and all(int(c) > 0 for c in calls), calls
+
+
+def test_a_worker_copies_only_this_installations_kernels_from_the_machines_seed(tmp_path, monkeypatch):
+    # the machine's seed holds the kernel caches of every installation that ran on it (other clones, other
+    # versions); a worker copies the folders of this installation's kernels and leaves the others
+    from types import SimpleNamespace
+
+    from pipeline.engine import WorkerSetup, _kernel_subpaths
+
+    seed = tmp_path / "cache" / "numba"
+    mine, other = seed / _kernel_subpaths()[0], seed / "models_0123456789abcdef0123456789abcdef01234567"
+    for folder in (mine, other):
+        folder.mkdir(parents=True)
+        (folder / "k.f-1.py311.nbi").write_bytes(b"index of " + folder.name.encode())
+    monkeypatch.setenv("SUSPOPT_CACHE_DIR", str(tmp_path / "cache"))
+    WorkerSetup("os:getpid").setup(SimpleNamespace(local_directory=str(tmp_path / "worker")))
+    local = tmp_path / "worker" / "numba-cache"
+    assert (local / mine.name / "k.f-1.py311.nbi").read_bytes() == b"index of " + mine.name.encode()
+    assert not (local / other.name).exists()
+    assert (other / "k.f-1.py311.nbi").is_file()  # the seed keeps what it had
+
+
+_PROBE = {"seed": None, "write": None, "lock_free": []}
+
+
+def _probe_warm():
+    """A warm-up for WorkerSetup: notes whether the seed's lock is free while it runs, and writes the file
+    ``_PROBE["write"]`` (a kernel it compiled) if set."""
+    import fcntl
+
+    with open(_PROBE["seed"] / ".lock", "w") as f:
+        try:
+            fcntl.flock(f, fcntl.LOCK_EX | fcntl.LOCK_NB)
+        except BlockingIOError:
+            _PROBE["lock_free"].append(False)
+        else:
+            fcntl.flock(f, fcntl.LOCK_UN)
+            _PROBE["lock_free"].append(True)
+    if _PROBE["write"] is not None:
+        _PROBE["write"].parent.mkdir(parents=True, exist_ok=True)
+        _PROBE["write"].write_bytes(b"compiled")
+
+
+def test_workers_warm_up_beside_each_other_once_the_seed_holds_every_kernel(tmp_path, monkeypatch):
+    # the seed's lock keeps a cold start's workers from compiling the same kernels twice; once a warm-up
+    # of this code found every kernel in the seed (it compiled nothing), later ones only load, without it
+    from types import SimpleNamespace
+
+    from pipeline.engine import WorkerSetup, _kernel_subpaths
+
+    seed = tmp_path / "cache" / "numba"
+    monkeypatch.setenv("SUSPOPT_CACHE_DIR", str(tmp_path / "cache"))
+    _PROBE.update(seed=seed, lock_free=[])
+    setup = WorkerSetup(f"{__name__}:_probe_warm")
+    sub = _kernel_subpaths()[0]
+
+    def worker(k, compiles):
+        local = tmp_path / f"worker{k}"
+        _PROBE["write"] = local / "numba-cache" / sub / f"new{k}.nbc" if compiles else None
+        setup.setup(SimpleNamespace(local_directory=str(local)))
+
+    worker(1, compiles=True)  # cold: under the lock, its kernel given to the seed, no stamp
+    assert (seed / sub / "new1.nbc").is_file() and not list(seed.glob(".warm-*"))
+    worker(2, compiles=False)  # found everything: stamps the seed
+    assert len(list(seed.glob(".warm-*"))) == 1
+    worker(3, compiles=False)  # loads only: beside the others
+    worker(4, compiles=True)  # the seed lacked a kernel after all: given back
+    assert _PROBE["lock_free"] == [False, False, True, True]
+    assert (seed / sub / "new4.nbc").is_file()
+    assert (tmp_path / "worker4" / "numba-cache" / sub / "new1.nbc").is_file()  # seeded from the seed
