@@ -18,8 +18,12 @@ only once the cases are done / as soon as its case is done, instead of the job's
 run, only when no full-car run waits or runs), to compare the variants on a given machine (not with
 ``--cold``).
 
+``--worker-start`` instead times the start of the job's engine alone (``Engine(workers=2,
+warm="pipeline.series:warm").start()``, the warm-up included): its wall time and each worker's CPU time
+afterwards (psutil), ``--repeat`` times.
+
 Run:  python benchmarks/pipeline_time.py [--cold] [--sequential] [--one-worker] [--repeat N] [--timeline]
-      [--worker-nice N] [--figures {idle,done,at once}]
+      [--worker-nice N] [--figures {idle,done,at once}] [--worker-start]
 """
 
 from __future__ import annotations
@@ -123,6 +127,30 @@ def cold(args) -> None:
             print_timeline(events, job_wall)
 
 
+def worker_start(repeat: int) -> None:
+    """Print the wall time of the job's engine start (two workers and their warm-up) and each worker's CPU
+    time [s] after it, ``repeat`` times.
+
+    ``repeat``: how many starts.
+    """
+    import psutil
+
+    from pipeline.engine import Engine
+
+    for _ in range(repeat):
+        t0 = time.perf_counter()
+        engine = Engine(workers=2, warm="pipeline.series:warm")
+        try:
+            engine.start()
+            wall = time.perf_counter() - t0
+            cpu = [sum(psutil.Process(p).cpu_times()[:2]) for p in engine.worker_pids()]
+        finally:
+            engine.close()
+        load = os.getloadavg()
+        print(f"engine start (2 workers, warm-up): {wall:.1f} s wall; worker CPU "
+              f"{', '.join(f'{c:.2f}' for c in cpu)} s; load average {load[0]:.2f} {load[1]:.2f}")
+
+
 def main():
     """Time the default job (see the module docstring for the options)."""
     ap = argparse.ArgumentParser()
@@ -136,7 +164,11 @@ def main():
     ap.add_argument("--figures", choices=("idle", "done", "at once"), default=None,
                     help="when a case's figure task goes to the workers (pipeline.job._CaseFigures.SEND; "
                          "default: the job's, idle)")
+    ap.add_argument("--worker-start", action="store_true", help="time the engine's start alone")
     args = ap.parse_args()
+    if args.worker_start:
+        worker_start(args.repeat)
+        return
     from pipeline.job import _CaseFigures, _FullCarRuns
 
     if args.worker_nice is not None:
