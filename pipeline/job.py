@@ -745,8 +745,9 @@ class _CaseFigures:
                 return
             if sum(not batch.finished for batch, _ in self.tasks) >= self.idle_tasks or self.full_car.busy():
                 return
-            payload, item = self.to_send.pop(0)
+            payload, item = self.to_send[0]
             batch = self.engine.submit(figures_task, [payload], priority=self.PRIORITY)
+            del self.to_send[0]  # (only once sent: a failed submit leaves it to send())
             self.tasks.append((batch, item))
         batch.add_done_callback(self.send_if_idle)
 
