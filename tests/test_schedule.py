@@ -98,8 +98,8 @@ def test_a_workers_case_figures_are_the_ones_drawn_in_process(tmp_path):
     """A case's figures drawn by an engine worker (pipeline.case_job.figures_task: the result sent without
     its problem and responses, which the worker rebuilds from the case and the vehicle, on one numba
     thread, loading the kernels this process cached) are the PNG files this process draws, byte for
-    byte; a second task for the same claim draws nothing. The worker runs at the niceness the engine
-    was given."""
+    byte; a second task for the same claim draws nothing, and its batch's done callback is called. The
+    worker runs at the niceness the engine was given."""
     from dataclasses import replace
 
     from pipeline.case_job import figures_payload, figures_task, optimise_case
@@ -113,7 +113,14 @@ def test_a_workers_case_figures_are_the_ones_drawn_in_process(tmp_path):
     assert payload["result"].problem is None and payload["result"].optimum_response is None
     with Engine(workers=1, nice=10) as engine:
         [drawn] = engine.submit(figures_task, [payload]).gather()
-        [again] = engine.submit(figures_task, [payload]).gather()
+        called = []
+        batch = engine.submit(figures_task, [payload])
+        batch.add_done_callback(lambda: called.append(time.time()))  # (the job's schedule rule uses this)
+        [again] = batch.gather()
+        deadline = time.time() + 10.0
+        while not called and time.time() < deadline:  # called in a thread of the Dask client
+            time.sleep(0.01)
+        assert len(called) == 1
         assert engine.worker_pids() and engine.timings[0].pid in engine.worker_pids()
         # the worker runs its tasks at the niceness asked for (suspopt run's: below its main process)
         assert engine.map(_niceness, [None]) == [10]
