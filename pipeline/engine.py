@@ -105,9 +105,9 @@ def cores() -> int:
 
 def _cache_root() -> Path:
     """The per-machine seed of the workers' numba caches (XDG cache folder, or SUSPOPT_CACHE_DIR)."""
-    base = os.environ.get("SUSPOPT_CACHE_DIR") or os.path.join(
-        os.environ.get("XDG_CACHE_HOME") or os.path.expanduser("~/.cache"), "suspopt")
-    return Path(base) / "numba"
+    from lumped.provenance import cache_folder
+
+    return cache_folder("numba")
 
 
 def _copy_tree(src: Path, dst: Path) -> None:
@@ -129,6 +129,27 @@ def _copy_tree(src: Path, dst: Path) -> None:
 
 # the packages whose numba kernels the tasks run: their caches beside the sources seed a worker's cache
 KERNEL_PACKAGES = ("lumped", "fullcar_bullet")
+
+
+def _kernel_subpaths() -> list[str]:
+    """The folders, in ``NUMBA_CACHE_DIR``'s layout, that hold the caches of this installation's kernels
+    (one per source folder of :data:`KERNEL_PACKAGES`). The machine's seed also holds those of every other
+    installation and version that ran on it (121 MB in 2,549 files on the project's shared machine, which
+    every worker copied and compared: 5 s of wall time and 1 CPU-s under the seed's lock); a worker needs
+    only these."""
+    import importlib.util
+
+    from numba.core.caching import _CacheLocator
+
+    subs = []
+    for package in KERNEL_PACKAGES:
+        spec = importlib.util.find_spec(package)
+        for root in (spec.submodule_search_locations or []) if spec else []:
+            for folder in [Path(root), *sorted(p for p in Path(root).rglob("*") if p.is_dir())]:
+                if "__pycache__" not in folder.parts and any(folder.glob("*.py")):
+                    # numba names a source folder's cache folder after the folder alone
+                    subs.append(_CacheLocator.get_suitable_cache_subpath(str(folder / "x.py")))
+    return subs
 
 
 def _fresh_index(index: Path, source: Path) -> bool:
@@ -266,17 +287,59 @@ class WorkerSetup(WorkerPlugin):
             return
         seed = _cache_root()
         seed.mkdir(parents=True, exist_ok=True)
+        stamp = seed / f".warm-{_warm_stamp(self.warm)}"
         with open(seed / ".lock", "w") as lock:
             # one worker of this machine at a time: copy the seed, compile what is missing (into this
-            # worker's own folder only), give the new files back to the seed
+            # worker's own folder only), give the new files back to the seed; when an earlier warm-up of
+            # this code found every kernel in the seed (its stamp), the warm-up only loads them, beside
+            # the other workers' (3 s of each worker's start on the project's machine)
             fcntl.flock(lock, fcntl.LOCK_EX)
             try:
-                _copy_tree(seed, local)
+                for sub in _kernel_subpaths():
+                    if (seed / sub).is_dir():
+                        _copy_tree(seed / sub, local / sub)
                 _copy_source_caches(local)
+                loads_only = stamp.is_file()
+                if loads_only:
+                    fcntl.flock(lock, fcntl.LOCK_UN)
+                before = _listing(local)
                 _resolve(self.warm)()
-                _copy_tree(local, seed)
+                compiled = _listing(local) != before
+                if compiled or not loads_only:
+                    if loads_only:  # the seed lacked a kernel after all: give it back
+                        fcntl.flock(lock, fcntl.LOCK_EX)
+                    _copy_tree(local, seed)
+                    if not compiled:
+                        try:
+                            stamp.touch()
+                        except OSError:  # a seed that cannot be written: the workers warm up one by one
+                            pass
             finally:
                 fcntl.flock(lock, fcntl.LOCK_UN)
+
+
+def _listing(folder: Path) -> dict[str, tuple[int, int]]:
+    """The files under ``folder`` with their size and modification time [ns]: what a warm-up wrote."""
+    return {str(f): (st.st_size, st.st_mtime_ns) for f in folder.rglob("*") if f.is_file() and (st := f.stat())}
+
+
+def _warm_stamp(warm: str) -> str:
+    """A digest of what decides which kernels the warm-up ``warm`` ("module:function") compiles: numba's
+    version and the path, size and modification time of every source file of :data:`KERNEL_PACKAGES`
+    (numba's own test of a cache entry's freshness)."""
+    import hashlib
+    import importlib.util
+
+    import numba
+
+    h = hashlib.sha256(f"{numba.__version__} {warm}".encode())
+    for package in KERNEL_PACKAGES:
+        spec = importlib.util.find_spec(package)
+        for root in (spec.submodule_search_locations or []) if spec else []:
+            for f in sorted(Path(root).rglob("*.py")):
+                st = f.stat()
+                h.update(f"{f.resolve()} {st.st_size} {st.st_mtime_ns}\n".encode())
+    return h.hexdigest()[:32]
 
 
 def _resolve(path: str) -> Callable:
@@ -561,6 +624,7 @@ class Batch:
         self.timings: dict[int, TaskTiming] = {}  # where and when each of them ran
         self._sent = threading.Event()  # set when the tasks are on the cluster (or sending them failed)
         self._error: BaseException | None = None
+        self._callbacks: list[Callable] = []  # called as each task finishes (add_done_callback)
 
     def _send(self) -> None:
         if self.done:  # cancelled before it could be sent (the engine was still starting)
@@ -576,12 +640,36 @@ class Batch:
                 # two workers, measured); a dict alone would be scattered per key
                 [shared] = client.scatter([shared], hash=False, broadcast=True)
             # keys carry the index, so a result is placed by its key whatever order the tasks finish in
-            self.futures = [client.submit(_run_task, self.fn, p, i, shared, key=f"suspopt-task-{i}-{tag}",
-                                          pure=False, priority=self.priority) for i, p in enumerate(self.payloads)]
+            futures = [client.submit(_run_task, self.fn, p, i, shared, key=f"suspopt-task-{i}-{tag}",
+                                     pure=False, priority=self.priority) for i, p in enumerate(self.payloads)]
+            with self.engine._lock:
+                self.futures = futures
+                callbacks = list(self._callbacks)
+            for fn in callbacks:
+                self._attach(fn)
         except BaseException as e:  # re-raised by gather, in the caller's thread
             self._error = e
         finally:
             self._sent.set()
+
+    def add_done_callback(self, fn: Callable) -> None:
+        """Call ``fn()`` (no argument) each time one of the batch's tasks finishes (done, failed or
+        cancelled), in a thread of the Dask client, not the caller's; for tasks not sent yet (the engine
+        still starting) from when they are sent. Nothing is called for a batch run in the calling process.
+
+        ``fn``: the function to call; it must be quick and must not raise.
+        """
+        if self.engine.serial:
+            return
+        with self.engine._lock:
+            self._callbacks.append(fn)
+            sent = self.futures is not None
+        if sent:
+            self._attach(fn)
+
+    def _attach(self, fn: Callable) -> None:
+        for f in self.futures:
+            f.add_done_callback(lambda _f, fn=fn: fn())
 
     @property
     def done(self) -> bool:
