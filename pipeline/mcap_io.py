@@ -319,17 +319,31 @@ class _FixedLayout:
                 merged.append(p)
         return merged
 
-    def encode(self, columns: np.ndarray) -> list[bytes]:
+    def encode_rows(self, columns: np.ndarray) -> np.ndarray:
+        """(n, itemsize) bytes of n messages with the values ``columns`` (n, len(paths)): the constant bytes
+        copied from one template row, the doubles' bytes assigned in one indexed copy (numpy's per-field
+        assignment cost a call per field and block)."""
         n = columns.shape[0]
         if columns.shape != (n, len(self.paths)):
             raise ValueError(f"expected ({n}, {len(self.paths)}) values, got {columns.shape}")
-        a = np.empty(n, dtype=self.dtype)
-        for name, value in self._constants:
-            a[name] = value
-        for k in range(len(self.paths)):
-            a[f"d{k}"] = columns[:, k]
-        data, size = a.tobytes(), self.dtype.itemsize
-        return [data[i:i + size] for i in range(0, n * size, size)]
+        if not hasattr(self, "_template"):
+            t = np.zeros(1, dtype=self.dtype)
+            for name, value in self._constants:
+                t[name] = value
+            self._template = t.view(np.uint8).copy()
+            self._double_bytes = np.concatenate([np.arange(8) + self.dtype.fields[f"d{k}"][1]
+                                                 for k in range(len(self.paths))]) if self.paths else \
+                np.zeros(0, dtype=np.int64)
+        rows = np.empty((n, self.dtype.itemsize), dtype=np.uint8)
+        rows[:] = self._template
+        values = np.ascontiguousarray(columns, dtype="<f8")
+        rows[:, self._double_bytes] = values.view(np.uint8).reshape(n, 8 * len(self.paths))
+        return rows
+
+    def encode(self, columns: np.ndarray) -> list[bytes]:
+        """The n messages with the values ``columns`` (n, len(paths)), one bytes object each."""
+        data, size = self.encode_rows(columns).tobytes(), self.dtype.itemsize
+        return [data[i:i + size] for i in range(0, columns.shape[0] * size, size)]
 
     def decode(self, messages: Sequence[bytes]) -> np.ndarray | None:
         """(n, len(paths)) values, or None when a message does not have exactly this layout."""
@@ -391,33 +405,51 @@ def _tf_tails() -> list[tuple[np.dtype, list]]:
     return [_tf_tail_dtype(child) for child in (BODY_FRAME, *WHEEL_FRAMES)]
 
 
-def encode_frame_transforms(ns: np.ndarray, poses: np.ndarray) -> list[bytes]:
-    """``foxglove.FrameTransforms`` messages: for sample i at ``ns[i]`` [ns], world -> chassis and world ->
-    each wheel link with ``poses[i, j]`` = x, y, z [m], qx, qy, qz, qw (j = body, FL, FR, RL, RR)."""
+@cache
+def _tf_templates() -> list[tuple[np.ndarray, np.ndarray]]:
+    """Per frame, the tail's constant bytes as one row and the byte positions of its seven doubles."""
+    out = []
+    for dtype, consts in _tf_tails():
+        t = np.zeros(1, dtype=dtype)
+        for name, value in consts:
+            t[name] = value
+        out.append((t.view(np.uint8).copy(), np.concatenate([np.arange(8) + dtype.fields[f"d{k}"][1]
+                                                             for k in range(7)])))
+    return out
+
+
+def _frame_transform_rows(ns: np.ndarray, poses: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
+    """The bytes of the ``foxglove.FrameTransforms`` messages of :func:`encode_frame_transforms`, one row per
+    sample padded to the longest timestamps, and the mask of the bytes that are the message's (n, width)."""
     n = len(ns)
-    if n == 0:
-        return []
     sec, nsec = np.divmod(np.asarray(ns, dtype=np.int64), _NS_PER_S)
     vs, ls = _varints(sec)
     vn, ln = _varints(nsec)
     ts_len = 2 + ls + ln                         # 0x08 sec 0x10 nsec
+    values = np.ascontiguousarray(poses, dtype="<f8").view(np.uint8).reshape(n, poses.shape[1], 56)
+    ms, mn = np.arange(10)[None, :] < ls[:, None], np.arange(10)[None, :] < ln[:, None]
     parts, masks = [], []
-    for j, (dtype, consts) in enumerate(_tf_tails()):
-        tail = np.empty(n, dtype=dtype)
-        for name, value in consts:
-            tail[name] = value
-        for k in range(7):
-            tail[f"d{k}"] = poses[:, j, k]
-        tail_bytes = tail.view(np.uint8).reshape(n, dtype.itemsize)
-        ft_len = 2 + ts_len + dtype.itemsize     # 0x0a len timestamp + tail
+    for j, (template, doubles) in enumerate(_tf_templates()):
+        size = template.shape[-1]
+        tail = np.empty((n, size), dtype=np.uint8)
+        tail[:] = template
+        tail[:, doubles] = values[:, j]
+        ft_len = 2 + ts_len + size     # 0x0a len timestamp + tail
         if ft_len.max() > 127:
             raise ValueError("frame transform longer than 127 bytes")  # the frame names are short
-        head = np.column_stack([np.full(n, 0x0A), ft_len, np.full(n, 0x0A), ts_len, np.full(n, 0x08)])
-        parts += [head.astype(np.uint8), vs, np.full((n, 1), 0x10, np.uint8), vn, tail_bytes]
-        ones = np.ones((n, 1), bool)
-        masks += [np.ones((n, 5), bool), np.arange(10)[None, :] < ls[:, None], ones,
-                  np.arange(10)[None, :] < ln[:, None], np.ones((n, dtype.itemsize), bool)]
-    full, mask = np.concatenate(parts, axis=1), np.concatenate(masks, axis=1)
+        head = np.empty((n, 5), dtype=np.uint8)
+        head[:, 0], head[:, 1], head[:, 2], head[:, 3], head[:, 4] = 0x0A, ft_len, 0x0A, ts_len, 0x08
+        parts += [head, vs, np.full((n, 1), 0x10, np.uint8), vn, tail]
+        masks += [np.ones((n, 5), bool), ms, np.ones((n, 1), bool), mn, np.ones((n, size), bool)]
+    return np.concatenate(parts, axis=1), np.concatenate(masks, axis=1)
+
+
+def encode_frame_transforms(ns: np.ndarray, poses: np.ndarray) -> list[bytes]:
+    """``foxglove.FrameTransforms`` messages: for sample i at ``ns[i]`` [ns], world -> chassis and world ->
+    each wheel link with ``poses[i, j]`` = x, y, z [m], qx, qy, qz, qw (j = body, FL, FR, RL, RR)."""
+    if len(ns) == 0:
+        return []
+    full, mask = _frame_transform_rows(ns, poses)
     data = full[mask].tobytes()
     ends = np.cumsum(mask.sum(axis=1))
     starts = np.concatenate([[0], ends[:-1]])
@@ -649,57 +681,96 @@ class _Writer(Writer):
         ``channels``: channel ids; ``log_times``: log times [ns]; ``datas``: payloads; ``sequences``: the
         messages' sequence numbers.
         """
+        if not len(log_times):
+            return
+        m = len(log_times)
+        sizes = np.fromiter(map(len, datas), dtype=np.int64, count=m)
+        heads = _record_heads(np.asarray(channels), sizes, np.asarray(sequences), np.asarray(log_times))
+        size = _MESSAGE_RECORD.size
+        data = b"".join([p for i, d in enumerate(datas) for p in (heads[i * size:(i + 1) * size], d)])
+        self.add_records(np.asarray(channels), np.asarray(log_times, dtype=np.int64), data, sizes + size)
+
+    def add_records(self, channels: np.ndarray, log_times: np.ndarray, data: bytes, sizes: np.ndarray) -> None:
+        """Add message records already laid out as ``add_message`` writes them (opcode, length, channel,
+        sequence, log and publish time, payload), one after the other in ``data``: the same file, chunk
+        boundaries, indexes and statistics, without a Python step per message.
+
+        ``channels``: the records' channel ids (m,); ``log_times``: their log times [ns] (m,); ``data``: the
+        records' bytes; ``sizes``: each record's size [B] (m,).
+        """
         builder = getattr(self, "_Writer__chunk_builder", None)
         stats = getattr(self, "_Writer__statistics", None)
         limit = getattr(self, "_Writer__chunk_size", None)
         finalize = getattr(self, "_Writer__finalize_chunk", None)
         writer = getattr(builder, "record_writer", None)
+        m = len(sizes)
+        ends = np.cumsum(sizes)
+        starts = ends - sizes
         if builder is None or stats is None or limit is None or finalize is None \
                 or not hasattr(writer, "_buffer") or not hasattr(builder, "message_indices"):
-            for ch, t, d, q in zip(channels, log_times, datas, sequences):
-                self.add_message(ch, t, d, t, q)
+            head = _MESSAGE_RECORD.size
+            for ch, t, a, b in zip(np.asarray(channels).tolist(), np.asarray(log_times).tolist(), starts.tolist(),
+                                   ends.tolist()):
+                seq = _MESSAGE_HEAD.unpack_from(data, a + _RECORD_HEAD.size)[1]
+                self.add_message(ch, t, data[a + head:b], t, seq)
             return
-        if not len(log_times):
+        if not m:
             return
+        channels, times = np.asarray(channels, dtype=np.int64), np.asarray(log_times, dtype=np.int64)
         counts = stats.channel_message_counts
-        stats.message_start_time = (min(log_times) if stats.message_count == 0
-                                    else min(stats.message_start_time, min(log_times)))
-        stats.message_end_time = max(stats.message_end_time, max(log_times))
-        stats.message_count += len(log_times)
-        pack, message_op = _MESSAGE_RECORD.pack, int(Opcode.MESSAGE)
+        lo_all, hi_all = int(times.min()), int(times.max())
+        stats.message_start_time = lo_all if stats.message_count == 0 else min(stats.message_start_time, lo_all)
+        stats.message_end_time = max(stats.message_end_time, hi_all)
+        stats.message_count += m
+        present, first_at, k = np.unique(channels, return_index=True, return_counts=True)
+        for i in np.argsort(first_at).tolist():  # the statistics' channels in the order add_message meets them
+            counts[int(present[i])] += int(k[i])
         start = 0
-        while start < len(log_times):
-            # the messages up to the one that fills the chunk (add_message then finalises it)
-            pieces = []
+        while start < m:
+            # the records up to the one that fills the chunk (add_message then finalises it)
             indices = builder.message_indices
             buffer = builder.record_writer._buffer  # a new one after each chunk
-            pos = buffer.tell()
+            pos = buffer.tell() - int(starts[start])  # the chunk position of a record is pos + starts
             first = builder.num_messages == 0
-            lo = hi = log_times[start]
-            end = start
-            n = len(log_times)
-            while end < n:
-                ch, t, d = channels[end], log_times[end], datas[end]
+            end = min(max(int(np.searchsorted(ends, limit - pos, side="right")), start) + 1, m)
+            buffer.write(data[int(starts[start]):int(ends[end - 1])])
+            seg_ch, seg_t = channels[start:end], times[start:end]
+            present, first_at = np.unique(seg_ch, return_index=True)
+            for ch in present[np.argsort(first_at)].tolist():  # the channels in the order add_message meets them
+                sel = seg_ch == ch
                 index = indices.get(ch)
                 if index is None:
                     index = indices[ch] = _MessageIndex(channel_id=ch, records=[])
-                index.records.append((t, pos))
-                pieces.append(pack(message_op, _MESSAGE_HEAD_SIZE + len(d), ch, sequences[end], t, t))
-                pieces.append(d)
-                pos += _MESSAGE_RECORD.size + len(d)
-                counts[ch] += 1
-                lo = t if t < lo else lo
-                hi = t if t > hi else hi
-                end += 1
-                if pos > limit:
-                    break
-            buffer.write(b"".join(pieces))
+                index.records.extend(zip(seg_t[sel].tolist(), (starts[start:end][sel] + pos).tolist()))
+            lo, hi = int(seg_t.min()), int(seg_t.max())
             builder.message_start_time = lo if first else min(builder.message_start_time, lo)
             builder.message_end_time = max(builder.message_end_time, hi)
             builder.num_messages += end - start
             if builder.count > limit:
                 finalize()
             start = end
+
+
+_RECORD_DTYPE = np.dtype([("op", "u1"), ("length", "<u8"), ("channel", "<u2"), ("sequence", "<u4"),
+                          ("log_time", "<u8"), ("publish_time", "<u8")])
+assert _RECORD_DTYPE.itemsize == _MESSAGE_RECORD.size
+
+
+def _record_heads(channels, sizes, sequences, log_times) -> bytes:
+    """The heads of message records (opcode, length, channel, sequence, log time, publish time = log time)
+    for payloads of ``sizes`` [B], as ``_MESSAGE_RECORD`` packs them, one after the other."""
+    return _record_rows(channels, sizes, sequences, log_times).tobytes()
+
+
+def _record_rows(channels, sizes, sequences, log_times) -> np.ndarray:
+    """:func:`_record_heads` as rows (m, 31) of bytes; each argument an array of m or a scalar."""
+    m = np.broadcast(channels, sizes, sequences, log_times).size
+    h = np.empty(m, dtype=_RECORD_DTYPE)
+    h["op"] = int(Opcode.MESSAGE)
+    h["length"] = np.asarray(sizes) + _MESSAGE_HEAD_SIZE
+    h["channel"], h["sequence"], h["log_time"] = channels, sequences, log_times
+    h["publish_time"] = h["log_time"]
+    return h.view(np.uint8).reshape(m, _RECORD_DTYPE.itemsize)
 
 
 class McapRecorder:
@@ -816,19 +887,31 @@ class McapRecorder:
         driver = np.column_stack([t] + [self._column(sig, k, n, 0) for k in lay.driver])
         per_wheel = [self._column(sig, k, n, len(WHEELS)) for k in lay.wheel]
         wheel = np.column_stack([t] + [a[:, w] for w in range(len(WHEELS)) for a in per_wheel])
-        streams = [(self._channels[TOPIC_STATE], self._encoders[TOPIC_STATE].encode(state)),
-                   (self._channels[TOPIC_WHEELS], self._encoders[TOPIC_WHEELS].encode(wheel)),
-                   (self._channels[TOPIC_TF], encode_frame_transforms(ns, np.concatenate(
-                       [body[:, None, :], wheels], axis=1)))]
-        if lay.driver:
-            streams.insert(1, (self._channels[TOPIC_DRIVER], self._encoders[TOPIC_DRIVER].encode(driver)))
+        fixed = [(TOPIC_STATE, state), (TOPIC_DRIVER, driver), (TOPIC_WHEELS, wheel)]
+        if not lay.driver:
+            del fixed[1]
         if first:
             self._add(TOPIC_SCENE, int(ns[0]), vehicle_scene(self._header, body[0], wheels[0]).SerializeToString())
-        k = len(streams)
-        times = ns.tolist()
-        self._writer.add_messages([ch for ch, _ in streams] * n, [t for t in times for _ in range(k)],
-                                  [m for row in zip(*(msgs for _, msgs in streams)) for m in row],
-                                  [q for q in range(self._n_written, self._n_written + n) for _ in range(k)])
+        # a sample's records side by side in one row (state, driver, wheels, /tf), the /tf message padded to its
+        # longest timestamps; the rows' masked bytes are the records one after the other
+        seq = np.arange(self._n_written, self._n_written + n)
+        parts, sizes, chans = [], [], []
+        for topic, columns in fixed:
+            rows = self._encoders[topic].encode_rows(columns)
+            ch = self._channels[topic]
+            parts += [_record_rows(ch, rows.shape[1], seq, ns), rows]
+            sizes.append(np.full(n, _MESSAGE_RECORD.size + rows.shape[1]))
+            chans.append(ch)
+        tf, tf_mask = _frame_transform_rows(ns, np.concatenate([body[:, None, :], wheels], axis=1))
+        tf_size = tf_mask.sum(axis=1)
+        parts += [_record_rows(self._channels[TOPIC_TF], tf_size, seq, ns), tf]
+        sizes.append(_MESSAGE_RECORD.size + tf_size)
+        chans.append(self._channels[TOPIC_TF])
+        head = sum(p.shape[1] for p in parts[:-1])
+        full = np.concatenate(parts, axis=1)
+        data = full[np.concatenate([np.ones((n, head), bool), tf_mask], axis=1)].tobytes()
+        k = len(chans)
+        self._writer.add_records(np.tile(chans, n), np.repeat(ns, k), data, np.column_stack(sizes).reshape(-1))
         self._n_written += n
         self._last_t = float(t[-1])
         self._last_ns = int(ns[-1])

@@ -561,3 +561,62 @@ def test_the_bulk_message_path_writes_the_bytes_add_message_writes(chunk_size):
     assert (len(summary.chunk_indexes) > 100) == (chunk_size == 1) and summary.statistics.message_count == n
     back = [(m.channel_id, m.log_time, m.data, m.sequence) for _s, _c, m in reader.iter_messages(log_time_order=False)]
     assert back == list(zip(channels, times, datas, seqs))
+
+
+@pytest.mark.parametrize("chunk_size", [256 * 1024, 3000])
+def test_the_recorder_writes_the_file_add_message_writes(tmp_path, monkeypatch, chunk_size):
+    """The recorder lays a block's message records out in numpy and hands them to the writer at once
+    (``_Writer.add_records``); the file is the one mcap's ``add_message`` writes record by record, byte for
+    byte (chunks split where add_message splits them, indexes, statistics), and its messages are the ones the
+    per-field encoding gives."""
+    import struct
+
+    class Clock:
+        @staticmethod
+        def now(tz=None):
+            return datetime(2026, 1, 1, tzinfo=tz)
+
+    from datetime import datetime
+
+    monkeypatch.setattr(mcap_io, "datetime", Clock)
+    record = synthetic_record("baseline", duration=2.0, sample_dt=0.002)
+    bulk = mcap_io._Writer.add_records
+
+    def one_by_one(self, channels, log_times, data, sizes):
+        ends = np.cumsum(sizes)
+        for ch, t, a, b in zip(channels.tolist(), log_times.tolist(), (ends - sizes).tolist(), ends.tolist()):
+            op, length, c, seq, log, pub = struct.unpack_from("<BQHIQQ", data, a)
+            assert (op, length, c, log, pub) == (5, b - a - 9, ch, t, t)
+            self.add_message(ch, t, data[a + 31:b], t, seq)
+
+    files = []
+    for writer in (bulk, one_by_one):
+        monkeypatch.setattr(mcap_io._Writer, "add_records", writer)
+        path = tmp_path / f"{len(files)}.mcap"
+        with mcap_io.McapRecorder(path, chunk_size=chunk_size) as rec:
+            rec.begin(record.header)
+            for block in blocks(record):
+                rec.append(block)
+            rec.end(record)
+        files.append(path.read_bytes())
+    assert files[0] == files[1]
+    with open(tmp_path / "0.mcap", "rb") as f:
+        chunks = len(make_reader(f).get_summary().chunk_indexes)
+    assert chunks > 100 if chunk_size == 3000 else chunks >= len(blocks(record))  # split inside the blocks
+    # the rows of a fixed layout are the per-field structured array's bytes
+    layout = mcap_io._FixedLayout(_wheels_descriptor(record))
+    columns = np.random.default_rng(2).normal(size=(7, len(layout.paths)))
+    a = np.empty(7, dtype=layout.dtype)
+    for name, value in layout._constants:
+        a[name] = value
+    for k in range(len(layout.paths)):
+        a[f"d{k}"] = columns[:, k]
+    assert layout.encode_rows(columns).tobytes() == a.tobytes()
+
+
+def _wheels_descriptor(record):
+    """The descriptor of the wheel message of ``record``'s signal layout."""
+    lay = mcap_io.SignalLayout.from_shapes({k: (v.shape[1] if v.ndim == 2 else 0) for k, v in record.signals.items()},
+                                           record.header.units)
+    classes = mcap_io._classes(mcap_io.recording_file(lay))
+    return classes[mcap_io.SCHEMA_WHEELS.rsplit(".", 1)[1]].DESCRIPTOR
