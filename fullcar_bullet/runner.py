@@ -34,9 +34,8 @@ from fullcar_bullet.manoeuvres import (
 from fullcar_bullet.model import VanGeometry, check_dt
 from fullcar_bullet.run_record import RunHeader, RunRecord
 from fullcar_bullet.sampling import UNITS, Session, basic_metrics
-from fullcar_bullet.sim import ROW_POS, ROW_T, Ground, VanSim, euler_from_quaternion
+from fullcar_bullet.sim import ROW_POS, ROW_T, Ground, VanSim, euler_from_quaternion, van_urdf_text
 from fullcar_bullet.tyre import MagicFormulaTyre
-from fullcar_bullet.urdf import urdf_text
 from fullcar_bullet.world import road_heightfield
 from lumped.errors import SimulationError, SuspoptError
 from lumped.evaluation.handling import (
@@ -115,7 +114,7 @@ class _Context:
                       "shorten": self.shorten, "seed": self.seed, "friction": self.friction, "software": _software(),
                       "git_commit": git_state()[0],
                       "model": "fullcar_bullet: pybullet multibody, ray-cast MF 5.2 tyres with aligning torque"},
-            urdf=urdf_text(v))
+            urdf=van_urdf_text(v))
         self.session = Session(header, self.recorder)
         return self.session
 

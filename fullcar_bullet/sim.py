@@ -72,9 +72,12 @@ point).
 
 from __future__ import annotations
 
+import atexit
 import math
+import shutil
 import struct
 import tempfile
+import weakref
 from dataclasses import dataclass
 from pathlib import Path
 from types import SimpleNamespace
@@ -132,7 +135,7 @@ from fullcar_bullet.model import (
     static_wheel_loads,
 )
 from fullcar_bullet.tyre import MagicFormulaTyre, side_of
-from fullcar_bullet.urdf import build_urdf, check_urdf, links_for
+from fullcar_bullet.urdf import check_urdf, links_for, urdf_text
 from lumped.errors import SimulationError
 from lumped.models.kernels import pack_leg
 from lumped.vehicle.characteristics import AntiRollBar, SuspensionLeg
@@ -235,6 +238,66 @@ class Samples:
     def grow(self) -> None:
         """Double the rows allocated (the rows written are kept)."""
         self._alloc(np.concatenate([self.rows, np.empty_like(self.rows)]))
+
+
+# What a van's set-up derives from its vehicle alone, kept while that (frozen) Vehicle object lives: a fishhook
+# builds twelve vans of one vehicle, a worker runs many tasks on one, and the links and the URDF file cost
+# about a third of a van's set-up. Keyed by the object's id, checked by a weak reference.
+_DERIVED: dict[int, tuple] = {}
+_URDF_FILES: dict[str, Path] = {}  # URDF text -> a file holding it (in a folder removed at exit)
+
+
+def _derived(vehicle: Vehicle) -> dict:
+    key = id(vehicle)
+    hit = _DERIVED.get(key)
+    if hit is not None and hit[0]() is vehicle:
+        return hit[1]
+
+    def forget(ref, key=key):
+        if key in _DERIVED and _DERIVED[key][0] is ref:
+            del _DERIVED[key]
+
+    data: dict = {}
+    _DERIVED[key] = (weakref.ref(vehicle, forget), data)
+    return data
+
+
+def van_links_of(vehicle: Vehicle) -> tuple:
+    """The van model's links of ``vehicle`` (:func:`fullcar_bullet.urdf.links_for`), computed once per vehicle
+    object (treat them as read-only).
+
+    ``vehicle``: the vehicle in its load state.
+    """
+    data = _derived(vehicle)
+    if "links" not in data:
+        data["links"] = tuple(links_for(vehicle, "van"))
+    return data["links"]
+
+
+def van_urdf_text(vehicle: Vehicle) -> str:
+    """The van's URDF document (:func:`fullcar_bullet.urdf.urdf_text`), computed once per vehicle object.
+
+    ``vehicle``: the vehicle in its load state.
+    """
+    data = _derived(vehicle)
+    if "urdf" not in data:
+        data["urdf"] = urdf_text(vehicle)
+    return data["urdf"]
+
+
+def _van_urdf(vehicle: Vehicle) -> Path:
+    """A file holding the van's URDF (the same text, the same file), written once per process."""
+    text = van_urdf_text(vehicle)
+    path = _URDF_FILES.get(text)
+    if path is None or not path.is_file():
+        folder = _URDF_FILES.get("")
+        if folder is None or not folder.is_dir():
+            folder = _URDF_FILES[""] = Path(tempfile.mkdtemp(prefix="suspopt_urdf_"))
+            atexit.register(shutil.rmtree, folder, True)
+        path = folder / f"van_{len(_URDF_FILES)}.urdf"
+        path.write_text(text)
+        _URDF_FILES[text] = path
+    return path
 
 
 def front_strut_forces(leg: SuspensionLeg, bar: AntiRollBar, geo: FrontGeometry):
@@ -408,7 +471,7 @@ class VanSim:
     # ------------------------------------------------------------------------------------------------
     def _setup(self, urdf, start, speed, yaw_rate, steer):
         v, geo = self.vehicle, self.geometry
-        links = links_for(v, "van")
+        links = van_links_of(v)
         hf = self.ground.heightfield
         if not self.ground.ray_cast:
             # the step looks the road up itself (kernels.road_from_ground); nothing in Bullet touches the
@@ -432,14 +495,12 @@ class VanSim:
         pitch = (s0f - s0r) / l
         x0, y0, yaw0 = (float(c) for c in start)
         orn = pb.getQuaternionFromEuler([0.0, pitch, yaw0])
-        with tempfile.TemporaryDirectory(prefix="suspopt_urdf_") as tmp:
-            if urdf is None:
-                path = build_urdf(v, Path(tmp) / "transit_connect.urdf")
-            else:
-                path = Path(urdf)
-                check_urdf(path, v)
-            self.model = world.load_model(self.cid, str(path), links, (x0, y0, z_cg), orn,
-                                          spin_joints=SPIN_JOINTS)
+        if urdf is None:
+            path = _van_urdf(v)
+        else:
+            path = Path(urdf)
+            check_urdf(path, v)
+        self.model = world.load_model(self.cid, str(path), links, (x0, y0, z_cg), orn, spin_joints=SPIN_JOINTS)
         m = self.model
         self.body = m.body
         self.susp_j = [m.index(n) for n in SUSPENSION_JOINTS]

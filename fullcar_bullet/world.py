@@ -46,7 +46,8 @@ def connect(dt: float) -> int:
         cid = _pool.pop() if _pool else None
     if cid is None or not pb.isConnected(physicsClientId=cid):
         cid = pb.connect(pb.DIRECT)
-    pb.resetSimulation(physicsClientId=cid)
+        pb.resetSimulation(physicsClientId=cid)
+    # else: the world was reset when the client was released (disconnect), nothing has used it since
     pb.setGravity(0.0, 0.0, -GRAVITY, physicsClientId=cid)
     pb.setPhysicsEngineParameter(fixedTimeStep=dt, numSubSteps=0, deterministicOverlappingPairs=1,
                                  physicsClientId=cid)
@@ -61,7 +62,7 @@ def disconnect(cid: int) -> None:
     ``cid``: the pybullet client id.
     """
     try:
-        pb.resetSimulation(physicsClientId=cid)  # free the world now; connect() resets it again anyway
+        pb.resetSimulation(physicsClientId=cid)  # free the world now; connect() hands it out as it is
     except pb.error:
         return
     with _pool_lock:

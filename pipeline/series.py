@@ -26,6 +26,7 @@ import json
 import math
 import time
 from dataclasses import dataclass, field
+from functools import lru_cache
 from pathlib import Path
 from typing import Annotated, Literal
 
@@ -268,7 +269,8 @@ def run_recorded(task: dict) -> dict:
 
     vehicle = task["vehicle"]
     if not isinstance(vehicle, Vehicle):  # a file ("" = the shipped van)
-        vehicle = vehicle_in(vehicle or None, task.get("load_state"))
+        ls = task.get("load_state")
+        vehicle = vehicle_in(vehicle, ls) if vehicle else _shipped_vehicle(ls)
     suspension = SuspensionSet.from_dict(task["set"])
     t0 = time.perf_counter()
     shorten = task["shorten"] if task["shorten"] < 1.0 else None
@@ -289,6 +291,15 @@ def run_recorded(task: dict) -> dict:
         # what the cross-fidelity comparison reads of the run, so that it need not read the recording
         out["ride"] = ride_essentials(record)
     return out
+
+
+@lru_cache(maxsize=8)
+def _shipped_vehicle(load_state: str | None) -> Vehicle:
+    """The shipped van in ``load_state`` (None: its own), loaded once per process: a worker runs many tasks
+    on it, and reading the description costs about 20 ms (the object is frozen, so the runs can share it).
+
+    ``load_state``: one of the van's load states, or None."""
+    return vehicle_in(None, load_state)
 
 
 def ride_essentials(record):
