@@ -337,3 +337,24 @@ def read_state(fn, sm, body, index, kin, ptrs, buf):
         for m in range(7):
             buf[S_WHEELS + 7 * i + m] = poses[i][m]
     return OK
+
+
+_I8, _F8 = types.int64, types.float64
+
+
+@lru_cache(maxsize=1)
+def van_block_entry():
+    """The compiled :func:`van_block` as its bare entry point, for the argument types ``VanSim`` passes (the
+    dispatcher's typing of eighteen arguments cost about a microsecond a block)."""
+    sig = (_I8[::1], _I8, _I8, _I8, _I8, _I8[:, ::1], _F8[::1], _F8[:, ::1], _F8[::1], _I8, _F8[::1], _I8[::1],
+           _F8[:, ::1], _I8, _I8, _I8, _I8, _F8)
+    van_block.compile(sig)
+    return van_block.overloads[sig].entry_point
+
+
+@lru_cache(maxsize=1)
+def read_state_entry():
+    """The compiled :func:`read_state` as its bare entry point, for the argument types ``VanSim`` passes."""
+    sig = (_I8[::1], _I8, _I8, _I8[:, ::1], _F8[::1], _I8[::1], _F8[::1])
+    read_state.compile(sig)
+    return read_state.overloads[sig].entry_point

@@ -44,7 +44,6 @@ from lumped.evaluation.handling import (
     YAW_RATIO_TIMES,
     completion_of_steer,
     lateral_displacement,
-    sideslip_angle,
     sine_with_dwell_criteria,
     sine_with_dwell_scalars,
     sine_with_dwell_steer,
@@ -187,6 +186,30 @@ def _course_of(velocity, orientation) -> float:
     (quaternion x, y, z, w)."""
     vx, vy = velocity[0], velocity[1]
     return math.atan2(vy, vx) if vx * vx + vy * vy > 0.25 else euler_from_quaternion(orientation)[2]
+
+
+def sample_sideslip(vx: float, vy: float, yaw: float) -> float:
+    """:func:`lumped.evaluation.handling.sideslip_angle` of one sample [rad], the same value bit for bit (the
+    same numpy functions on the same operands) without its array handling, which cost 13 us a sample.
+
+    ``vx``, ``vy``: the CG's world velocity [m/s]; ``yaw``: the yaw angle [rad].
+    """
+    c, s = np.cos(yaw), np.sin(yaw)
+    u, v = c * vx + s * vy, -s * vx + c * vy
+    return float(np.arctan2(v, u)) if np.hypot(vx, vy) >= SIDESLIP_MIN_SPEED else 0.0
+
+
+def sample_two_wheel_lift(clearance) -> float:
+    """:func:`lumped.evaluation.handling.two_wheel_lift` of one sample [m], the same value: the larger of the
+    two sides' smaller clearance, with Python's min and max where they agree with numpy's (no NaN, no zero,
+    whose sign numpy's minimum may pick differently), else numpy's own.
+
+    ``clearance``: the four wheels' clearance above the road FL, FR, RL, RR [m].
+    """
+    c0, c1, c2, c3 = clearance
+    if c0 * c1 * c2 * c3 != 0.0 and c0 == c0 and c1 == c1 and c2 == c2 and c3 == c3:
+        return max(min(c0, c2), min(c1, c3))
+    return two_wheel_lift(clearance)
 
 
 def _finish(ctx: _Context, summary: dict) -> RunRecord:
@@ -911,13 +934,13 @@ def _run_fishhook_once(ctx: _Context, speed: float, first: float, amplitude: flo
                         break
             session.sample(m, hw, speed if phase == "run_in" else float("nan"), 0.0)
             if phase != "run_in":
-                lift = two_wheel_lift(m.clearance)
+                lift = sample_two_wheel_lift(m.clearance)
                 out["max_two_wheel_lift"] = max(out["max_two_wheel_lift"], lift)
                 out["any_wheel_lift"] = out["any_wheel_lift"] or any(m.wheel_lift)
                 if lift >= lift_limit and not out["tip_up"]:
                     out["tip_up"] = True
                     session.event(t, "two_wheel_lift", lift=lift)
-                beta = sideslip_angle(m.velocity[0], m.velocity[1], m.yaw)
+                beta = sample_sideslip(m.velocity[0], m.velocity[1], m.yaw)
                 if abs(beta) > beta_limit and m.speed >= SIDESLIP_MIN_SPEED:
                     # a spin: the test driver would abort; what follows says nothing about the suspension
                     out.update(loss_of_control=True, loss_of_control_time=session.t_offset + t,

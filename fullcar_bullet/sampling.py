@@ -8,6 +8,8 @@ at the end -- also when the run fails, with ``completed = False`` and the error 
 from __future__ import annotations
 
 import math
+from itertools import chain
+from operator import attrgetter
 
 import numpy as np
 
@@ -22,6 +24,11 @@ EXTRA_SIGNALS: dict[str, tuple[str, tuple[int, ...]]] = {
     "steer_right": ("rad", ()),
 }
 UNITS = {name: unit for name, (unit, _) in {**SIGNALS, **EXTRA_SIGNALS}.items()}
+# Measurement's fields as Session.flush reads them: the scalars, and the tuples with their lengths
+_SCALAR_NAMES = ("roll", "pitch", "yaw", "roll_rate", "pitch_rate", "yaw_rate", "ax", "ay", "speed")
+_SCALAR_FIELDS = attrgetter(*_SCALAR_NAMES)
+_VECTOR_FIELDS = (("position", 3), ("orientation", 4), ("velocity", 3), ("steer", 2), ("Fz", 4), ("Fx", 4),
+                  ("Fy", 4), ("travel", 4), ("wheel_lift", 4), ("clearance", 4))
 
 
 def ltr(fz):
@@ -146,10 +153,15 @@ class Session:
             return
         rows, self._rows = self._rows, []
         ms = [r[1] for r in rows]
-        cols = {k: np.array([getattr(m, k) for m in ms], dtype=float)
-                for k in ("position", "orientation", "roll", "pitch", "yaw", "roll_rate", "pitch_rate", "yaw_rate",
-                          "velocity", "ax", "ay", "speed", "steer", "Fz", "Fx", "Fy", "travel", "wheel_lift",
-                          "clearance", "wheel_poses")}
+        n = len(ms)
+        # the fields' values copied into arrays by iterators (an array built from a list of tuples costs
+        # several times as much); the same floats
+        scalars = np.array(list(map(_SCALAR_FIELDS, ms)), dtype=float).reshape(n, -1)
+        cols = {k: scalars[:, i] for i, k in enumerate(_SCALAR_NAMES)}
+        for k, width in _VECTOR_FIELDS:
+            cols[k] = np.fromiter(chain.from_iterable(map(attrgetter(k), ms)), float, n * width).reshape(n, width)
+        cols["wheel_poses"] = np.fromiter(chain.from_iterable(chain.from_iterable(m.wheel_poses for m in ms)),
+                                          float, n * 28).reshape(n, 4, 7)
         self._block(np.array([r[0] for r in rows]), cols, np.array([r[2] for r in rows]),
                     np.array([r[3] for r in rows]), np.array([r[4] for r in rows]), np.array([r[5] for r in rows]))
 

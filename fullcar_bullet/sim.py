@@ -539,6 +539,7 @@ class VanSim:
         self.samples: Samples | None = None  # record_samples
         # the energy budget of the plausibility guard (see _check_plausible): the start's kinetic energy
         self.start_z = z_cg
+        self._inertias = (v.mass.sprung_roll_inertia, v.mass.sprung_pitch_inertia, v.mass.sprung_yaw_inertia)
         self.start_energy = 0.5 * self.total_mass * (speed * speed) + 0.5 * v.mass.sprung_yaw_inertia * yaw_rate ** 2
         self.steer_to = [float(steer[0]), float(steer[1])]
         self.drive_force = 0.0
@@ -598,6 +599,8 @@ class VanSim:
         direct = None if ray_cast or self.reference_step else bullet_api.direct_client(self.cid, self.body, state_j)
         return SimpleNamespace(
             direct=direct, index=bullet_api.joint_indices(self.cid, self.body, state_j), scratch=np.zeros(9),
+            read_state=bullet_api.read_state_entry() if direct is not None else None,
+            van_block=bullet_api.van_block_entry() if direct is not None else None,
             addresses=np.zeros(2, dtype=np.int64), no_rows=np.zeros((1, ROW_SIZE)), state=np.zeros(bullet_api.S_SIZE),
             ray_cast=ray_cast, ground=gnd, grid=grid, ray_offsets=offsets, packed=packed, kinematics=kin,
             state_j=state_j, torque_j=self.torque_j,
@@ -668,11 +671,10 @@ class VanSim:
         # costs Bullet's constraint solver, about 0.3-0.5x a bare step)
         measured = self._measured if self._measured is not None and self._measured[0] == self.steps else None
         if measured is not None:  # measure() read them at this step
-            js = measured[5]
-            steer_states = (js[8], js[9], js[10], js[3])
+            fl, fr, rs, psi0, vpsi0 = measured[6]
         else:
-            steer_states = pb.getJointStates(body, c.steer_state_j, physicsClientId=cid)
-        fl, fr, rs, (psi0, vpsi0) = steer_states[0][0], steer_states[1][0], steer_states[2][0], steer_states[3][:2]
+            st = pb.getJointStates(body, c.steer_state_j, physicsClientId=cid)
+            fl, fr, rs, (psi0, vpsi0) = st[0][0], st[1][0], st[2][0], st[3][:2]
         eps_f, eps_r = c.roll_steer
         block = n * dt
         # roll steer: the front wheels out of the turn by eps_f x suspension roll, the rear axle into it
@@ -709,7 +711,7 @@ class VanSim:
             TORQUE, WORLD = pb.TORQUE_CONTROL, pb.WORLD_FRAME
             state_j, torque_j, van, packed, grid = c.state_j, c.torque_j, c.van_step, c.packed, c.grid
             # the first step's states: what measure() read at this step, if it did
-            ahead = None if measured is None else measured[1:]
+            ahead = None if measured is None else measured[1:6]
             s0, take, every, due = self._sampling()
             for j in range(n):
                 if ahead is None:
@@ -761,7 +763,7 @@ class VanSim:
                 s.grow()
             rows, row = s.rows, s.n
         sm, fn = c.direct
-        code, done, row = bullet_api.van_block(fn, sm, self.body, pb.TORQUE_CONTROL, pb.WORLD_FRAME, c.index, c.packed,
+        code, done, row = c.van_block(fn, sm, self.body, pb.TORQUE_CONTROL, pb.WORLD_FRAME, c.index, c.packed,
                                                c.grid, self._work, n, c.scratch, c.addresses, rows, row, every, due,
                                                s0, self.dt)
         if s is not None:
@@ -881,10 +883,9 @@ class VanSim:
         """The body's kinetic and potential energy [J] from the CG velocity ``vel`` (x, y, z) [m/s], the body
         rates ``rates`` (roll, pitch about the body axes, yaw) [rad/s] and the CG height ``z`` [m] (floats or
         arrays)."""
-        ms, m = self.vehicle.mass, self.total_mass
+        (i_roll, i_pitch, i_yaw), m = self._inertias, self.total_mass
         kinetic = 0.5 * m * (vel[0] ** 2 + vel[1] ** 2 + vel[2] ** 2) + 0.5 * (
-            ms.sprung_roll_inertia * rates[0] ** 2 + ms.sprung_pitch_inertia * rates[1] ** 2
-            + ms.sprung_yaw_inertia * rates[2] ** 2)
+            i_roll * rates[0] ** 2 + i_pitch * rates[1] ** 2 + i_yaw * rates[2] ** 2)
         return kinetic + m * GRAVITY * (z - self.start_z)
 
     def _energy_budget(self, t):
@@ -928,7 +929,7 @@ class VanSim:
         c = self._const
         if c.direct is not None:
             sm, fn = c.direct
-            if bullet_api.read_state(fn, sm, self.body, c.index, c.kinematics, c.addresses, c.state) != bullet_api.OK:
+            if c.read_state(fn, sm, self.body, c.index, c.kinematics, c.addresses, c.state) != bullet_api.OK:
                 raise pb.error("the state query failed")
             v = c.state.tolist()
             w = bullet_api.S_WHEELS
@@ -940,14 +941,32 @@ class VanSim:
         js = pb.getJointStates(body, c.state_j, cid)
         return pos, orn, vel, omg, js, c.wheel_poses(c.kinematics, pos, orn, js)
 
+    def _steering_state(self, js) -> tuple:
+        """(FL, FR and rear steer angles [rad], rear axle roll [rad] and roll rate [rad/s]) of the joint states
+        ``js`` (``state_j``'s order): what the next block's steering ramp starts from."""
+        return js[8][0], js[9][0], js[10][0], js[3][0], js[3][1]
+
     def measure(self) -> Measurement:
         """The state after the last step (one state query on pybullet's C API, else three pybullet queries;
         call it at the sample rate)."""
-        pos, orn, vel, omg, js, wheel_poses = self._state()
+        c = self._const
+        if c.direct is not None:  # the C API's state array read as it is, no joint-state tuples built
+            sm, fn = c.direct
+            if c.read_state(fn, sm, self.body, c.index, c.kinematics, c.addresses, c.state) != bullet_api.OK:
+                raise pb.error("the state query failed")
+            v = c.state.tolist()
+            pos, orn, vel, omg = tuple(v[0:3]), tuple(v[3:7]), tuple(v[7:10]), tuple(v[10:13])
+            w, jq, ju = bullet_api.S_WHEELS, bullet_api.S_Q, bullet_api.S_U
+            wheel_poses = (tuple(v[w:w + 7]), tuple(v[w + 7:w + 14]), tuple(v[w + 14:w + 21]),
+                           tuple(v[w + 21:w + 28]))
+            js, steering = None, (v[jq + 8], v[jq + 9], v[jq + 10], v[jq + 3], v[ju + 3])
+        else:
+            pos, orn, vel, omg, js, wheel_poses = self._state()
+            steering = self._steering_state(js)
         roll, pitch, yaw, p, q = self._checked_state(self.t, pos, orn, vel, omg)
         r = omg[2]  # yaw velocity about the vertical (ISO 8855 intermediate axes); p, q about the body axes
         # what set_controls and the next advance read at this step (the same state: no extra queries)
-        self._measured = (self.steps, pos, orn, vel, omg, js)
+        self._measured = (self.steps, pos, orn, vel, omg, js, steering)
         fx, fy = self.last_force
         cy, sy = math.cos(yaw), math.sin(yaw)
         m = self.total_mass
@@ -955,12 +974,12 @@ class VanSim:
         return Measurement(
             t=self.t, position=pos, orientation=orn, roll=roll, pitch=pitch, yaw=yaw,
             roll_rate=p, pitch_rate=q, yaw_rate=r, velocity=vel, speed=math.hypot(vel[0], vel[1]),
-            ax=(fx * cy + fy * sy) / m, ay=(-fx * sy + fy * cy) / m, steer=(js[8][0], js[9][0]),
+            ax=(fx * cy + fy * sy) / m, ay=(-fx * sy + fy * cy) / m, steer=steering[:2],
             Fz=fz, Fx=tuple(self.last_Fx), Fy=tuple(self.last_Fy), travel=tuple(self.last_travel),
             wheel_lift=(0.0 if f0 > 0.0 else 1.0, 0.0 if f1 > 0.0 else 1.0, 0.0 if f2 > 0.0 else 1.0,
                         0.0 if f3 > 0.0 else 1.0),
             clearance=tuple(self.last_clearance), wheel_poses=wheel_poses,
-            rear_steer=js[10][0])
+            rear_steer=steering[2])
 
     # ------------------------------------------------------------------------------------------------
     # Samples inside the step loop (a ride records 500 per second): the same state as measure() at the same
@@ -1004,7 +1023,7 @@ class VanSim:
         # what the driver reads is finite; the guard itself runs on every sample when they are taken
         if not math.isfinite(sum(pos) + sum(orn) + sum(vel) + sum(omg)):
             raise SimulationError(f"the full car diverged at t = {self.t:.3f} s (non-finite body state)")
-        self._measured = (self.steps, pos, orn, vel, omg, js)
+        self._measured = (self.steps, pos, orn, vel, omg, js, self._steering_state(js))
         self.samples.latest = (self.t, pos, orn, vel)
 
     def take_samples(self) -> tuple[dict, SimulationError | None]:

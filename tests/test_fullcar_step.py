@@ -400,13 +400,13 @@ def _both_loops(monkeypatch, *args, **kwargs):
     if not found:
         pytest.skip("pybullet's client handle is not found in this build (the Python loop runs)")
     taken = []
-    original = bullet_api.van_block
+    original = bullet_api.van_block_entry()  # what VanSim calls (the compiled block's bare entry point)
 
     def van_block(*a):
         taken.append(a[9])
         return original(*a)
 
-    monkeypatch.setattr(bullet_api, "van_block", van_block)
+    monkeypatch.setattr(bullet_api, "van_block_entry", lambda: van_block)
     direct = run_manoeuvre(*args, **kwargs)
     assert sum(taken) > 1000  # the steps went through the compiled block
     monkeypatch.setattr(bullet_api, "direct_client", lambda *a: None)
@@ -473,3 +473,27 @@ def test_the_c_api_can_be_switched_off(vehicle, monkeypatch):
         assert sim.steps == 5
     finally:
         sim.close()
+
+
+def test_the_per_sample_sideslip_and_lift_are_the_array_functions_bit_for_bit():
+    """The fishhook checks each 100 Hz sample with plain-float versions of the sideslip angle and the two-wheel
+    lift (runner.sample_sideslip, runner.sample_two_wheel_lift); they give the array functions' values bit
+    for bit, also at the edges (below the minimum speed, zeros of either sign, NaN, equal clearances)."""
+    from fullcar_bullet.runner import sample_sideslip, sample_two_wheel_lift
+    from lumped.evaluation.handling import sideslip_angle, two_wheel_lift
+
+    rng = np.random.default_rng(11)
+    v = rng.normal(0.0, 20.0, size=(20000, 2))
+    v[:500] *= 0.04  # around the minimum speed
+    yaw = rng.uniform(-4.0, 4.0, size=20000)
+    for (vx, vy), psi in zip(v.tolist(), yaw.tolist()):
+        a, b = sample_sideslip(vx, vy, psi), sideslip_angle(vx, vy, psi)
+        assert type(a) is type(b) and np.float64(a).tobytes() == np.float64(b).tobytes()
+    c = rng.normal(0.0, 0.05, size=(20000, 4))
+    c[:50] = 0.0
+    c[50:100, 1] = -0.0
+    c[100:150, 2] = np.nan
+    c[150:200, 3] = c[150:200, 1]
+    for row in c.tolist():
+        a, b = sample_two_wheel_lift(row), two_wheel_lift(row)
+        assert type(a) is type(b) and np.float64(a).tobytes() == np.float64(b).tobytes()
