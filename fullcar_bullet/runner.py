@@ -199,6 +199,21 @@ def sample_sideslip(vx: float, vy: float, yaw: float) -> float:
     return float(np.arctan2(v, u)) if np.hypot(vx, vy) >= SIDESLIP_MIN_SPEED else 0.0
 
 
+def sideslip_beyond(vx: float, vy: float, yaw: float, limit: float) -> bool:
+    """Whether ``abs(sample_sideslip(vx, vy, yaw)) > limit``: decided with math's functions where their
+    angle is far from the limit and the speed far from the minimum (their values and numpy's differ in the
+    last bits at most), else by :func:`sample_sideslip` itself; a fraction of its cost on most samples.
+
+    ``vx``, ``vy``: the CG's world velocity [m/s]; ``yaw``: the yaw angle [rad]; ``limit``: the sideslip
+    angle [rad] >= 0.
+    """
+    c, s = math.cos(yaw), math.sin(yaw)
+    beta = math.atan2(-s * vx + c * vy, c * vx + s * vy)
+    if abs(beta) < limit * (1.0 - 1e-9) or math.hypot(vx, vy) < SIDESLIP_MIN_SPEED * (1.0 - 1e-9):
+        return False
+    return abs(sample_sideslip(vx, vy, yaw)) > limit
+
+
 def sample_two_wheel_lift(clearance) -> float:
     """:func:`lumped.evaluation.handling.two_wheel_lift` of one sample [m], the same value: the larger of the
     two sides' smaller clearance, with Python's min and max where they agree with numpy's (no NaN, no zero,
@@ -940,8 +955,8 @@ def _run_fishhook_once(ctx: _Context, speed: float, first: float, amplitude: flo
                 if lift >= lift_limit and not out["tip_up"]:
                     out["tip_up"] = True
                     session.event(t, "two_wheel_lift", lift=lift)
-                beta = sample_sideslip(m.velocity[0], m.velocity[1], m.yaw)
-                if abs(beta) > beta_limit and m.speed >= SIDESLIP_MIN_SPEED:
+                if m.speed >= SIDESLIP_MIN_SPEED and sideslip_beyond(m.velocity[0], m.velocity[1], m.yaw, beta_limit):
+                    beta = sample_sideslip(m.velocity[0], m.velocity[1], m.yaw)
                     # a spin: the test driver would abort; what follows says nothing about the suspension
                     out.update(loss_of_control=True, loss_of_control_time=session.t_offset + t,
                                loss_of_control_speed=m.speed, loss_of_control_sideslip=beta)

@@ -164,6 +164,12 @@ ROW_T, ROW_POS, ROW_ORN, ROW_VEL, ROW_OMG, ROW_JOINTS, ROW_AERO, ROW_OUT = 0, 1,
 ROW_SIZE = ROW_OUT + OUT_SUM_FY + 1
 assert ROW_OUT == bullet_api.SAMPLE_HEAD  # the compiled block (bullet_api.van_block) writes the same rows
 ROW_BYTES, OUT_AT = 8 * ROW_SIZE, 8 * ROW_OUT  # a row's bytes, and where the outputs start
+# what VanSim.advance sets in the step's state array per block, packed as doubles at these byte offsets: the
+# steering ramp (start angles, rates, step count: C_REF .. C_K) and the drive torques, ground velocities and
+# drag with its point (W_DRIVE .. W_SIZE)
+_PACK_RAMP, _RAMP_AT = struct.Struct(f"@{C_K + 1 - C_REF}d").pack_into, 8 * (W_CTL + C_REF)
+_PACK_BLOCK, _BLOCK_AT = struct.Struct(f"@{W_SIZE - W_DRIVE}d").pack_into, 8 * W_DRIVE
+assert C_K + 1 - C_REF == 7 and W_SIZE - W_DRIVE == 14
 
 
 @dataclass(frozen=True)
@@ -534,6 +540,7 @@ class VanSim:
         # the step's state in one array (fullcar_bullet.kernels.W_*), with views of its parts: the carcass
         # deflections ux (4), uy (4) [m] of the relaxation model and the outputs of the last step (OUT_*)
         self._work = np.zeros(W_SIZE)
+        self._work_bytes = memoryview(self._work).cast("B")
         self._slip = self._work[W_SLIP:W_SLIP + 8]
         self._out = self._work[W_OUT:W_OUT + OUT_SIZE]
         self.samples: Samples | None = None  # record_samples
@@ -693,12 +700,12 @@ class VanSim:
         # what the block sets for the compiled step, each part in one assignment: the steering ramp (start
         # angles, rates, step count), the drive torques on the driven wheels (open differential), the ground's
         # vertical velocities (4, [m/s]; rigs whose "road" moves, zero on a road), the drag and its point
-        work = self._work
-        work[W_CTL + C_REF:W_CTL + C_K + 1] = (fl, fr, rs, *rate, 0.0)
+        work, wb = self._work, self._work_bytes
+        _PACK_RAMP(wb, _RAMP_AT, fl, fr, rs, *rate, 0.0)  # packed as doubles: numpy's tuple assignment cost more
         d = self.drive_force
         aero_f, aero_p = self.aero_force, self.aero_point
         gv = (0.0, 0.0, 0.0, 0.0) if ground_velocity is None else ground_velocity
-        work[W_DRIVE:W_SIZE] = (*[f * d for f in c.drive_share], *gv, *aero_f, *aero_p)
+        _PACK_BLOCK(wb, _BLOCK_AT, *[f * d for f in c.drive_share], *gv, *aero_f, *aero_p)
         if c.direct is not None:
             self._advance_direct(n)
         elif c.ray_cast or c.reference:
@@ -763,9 +770,8 @@ class VanSim:
                 s.grow()
             rows, row = s.rows, s.n
         sm, fn = c.direct
-        code, done, row = c.van_block(fn, sm, self.body, pb.TORQUE_CONTROL, pb.WORLD_FRAME, c.index, c.packed,
-                                               c.grid, self._work, n, c.scratch, c.addresses, rows, row, every, due,
-                                               s0, self.dt)
+        code, done, row = c.van_block(fn, sm, self.body, pb.TORQUE_CONTROL, pb.WORLD_FRAME, c.index, c.packed, c.grid,
+                                      self._work, n, c.scratch, c.addresses, rows, row, every, due, s0, self.dt)
         if s is not None:
             s.n = row
         if code != bullet_api.OK:

@@ -478,8 +478,9 @@ def test_the_c_api_can_be_switched_off(vehicle, monkeypatch):
 def test_the_per_sample_sideslip_and_lift_are_the_array_functions_bit_for_bit():
     """The fishhook checks each 100 Hz sample with plain-float versions of the sideslip angle and the two-wheel
     lift (runner.sample_sideslip, runner.sample_two_wheel_lift); they give the array functions' values bit
-    for bit, also at the edges (below the minimum speed, zeros of either sign, NaN, equal clearances)."""
-    from fullcar_bullet.runner import sample_sideslip, sample_two_wheel_lift
+    for bit, also at the edges (below the minimum speed, zeros of either sign, NaN, equal clearances), and
+    the loss-of-control test (runner.sideslip_beyond) their verdict, also at limits one bit either side."""
+    from fullcar_bullet.runner import sample_sideslip, sample_two_wheel_lift, sideslip_beyond
     from lumped.evaluation.handling import sideslip_angle, two_wheel_lift
 
     rng = np.random.default_rng(11)
@@ -489,6 +490,8 @@ def test_the_per_sample_sideslip_and_lift_are_the_array_functions_bit_for_bit():
     for (vx, vy), psi in zip(v.tolist(), yaw.tolist()):
         a, b = sample_sideslip(vx, vy, psi), sideslip_angle(vx, vy, psi)
         assert type(a) is type(b) and np.float64(a).tobytes() == np.float64(b).tobytes()
+        for limit in (0.0, 0.3, abs(b), np.nextafter(abs(b), 0.0), np.nextafter(abs(b), 1.0)):
+            assert sideslip_beyond(vx, vy, psi, float(limit)) == (abs(b) > limit)
     c = rng.normal(0.0, 0.05, size=(20000, 4))
     c[:50] = 0.0
     c[50:100, 1] = -0.0
