@@ -319,13 +319,9 @@ class _FixedLayout:
                 merged.append(p)
         return merged
 
-    def encode_rows(self, columns: np.ndarray) -> np.ndarray:
-        """(n, itemsize) bytes of n messages with the values ``columns`` (n, len(paths)): the constant bytes
-        copied from one template row, the doubles' bytes assigned in one indexed copy (numpy's per-field
-        assignment cost a call per field and block)."""
-        n = columns.shape[0]
-        if columns.shape != (n, len(self.paths)):
-            raise ValueError(f"expected ({n}, {len(self.paths)}) values, got {columns.shape}")
+    def template(self) -> tuple[np.ndarray, np.ndarray]:
+        """(a message's constant bytes as one row, the byte positions of its doubles in ``paths`` order): what
+        :class:`_SampleRecords` fills in."""
         if not hasattr(self, "_template"):
             t = np.zeros(1, dtype=self.dtype)
             for name, value in self._constants:
@@ -334,16 +330,20 @@ class _FixedLayout:
             self._double_bytes = np.concatenate([np.arange(8) + self.dtype.fields[f"d{k}"][1]
                                                  for k in range(len(self.paths))]) if self.paths else \
                 np.zeros(0, dtype=np.int64)
-        rows = np.empty((n, self.dtype.itemsize), dtype=np.uint8)
-        rows[:] = self._template
-        values = np.ascontiguousarray(columns, dtype="<f8")
-        rows[:, self._double_bytes] = values.view(np.uint8).reshape(n, 8 * len(self.paths))
-        return rows
+        return self._template, self._double_bytes
 
     def encode(self, columns: np.ndarray) -> list[bytes]:
         """The n messages with the values ``columns`` (n, len(paths)), one bytes object each."""
-        data, size = self.encode_rows(columns).tobytes(), self.dtype.itemsize
-        return [data[i:i + size] for i in range(0, columns.shape[0] * size, size)]
+        n = columns.shape[0]
+        if columns.shape != (n, len(self.paths)):
+            raise ValueError(f"expected ({n}, {len(self.paths)}) values, got {columns.shape}")
+        a = np.empty(n, dtype=self.dtype)
+        for name, value in self._constants:
+            a[name] = value
+        for k in range(len(self.paths)):
+            a[f"d{k}"] = columns[:, k]
+        data, size = a.tobytes(), self.dtype.itemsize
+        return [data[i:i + size] for i in range(0, n * size, size)]
 
     def decode(self, messages: Sequence[bytes]) -> np.ndarray | None:
         """(n, len(paths)) values, or None when a message does not have exactly this layout."""
@@ -773,6 +773,93 @@ def _record_rows(channels, sizes, sequences, log_times) -> np.ndarray:
     return h.view(np.uint8).reshape(m, _RECORD_DTYPE.itemsize)
 
 
+class _SampleRecords:
+    """The message records of a sample (the fixed-layout messages, then its /tf message) as one row of bytes, as
+    ``add_message`` would write them one after the other: rows of the same timestamp lengths share one template
+    (every constant byte: record heads, field tags, frame names), and a block's doubles, sequence numbers, times
+    and timestamp varints go into their places in a few indexed copies.
+
+    ``fixed``: (layout, channel id) of each fixed-layout message in record order; ``tf``: the /tf channel id.
+    """
+
+    def __init__(self, fixed: list, tf: int):
+        self.fixed, self.tf = fixed, tf
+        self._templates: dict[tuple[int, int], tuple] = {}
+
+    def _template(self, ls: int, ln: int) -> tuple:
+        """(row template, byte positions of the doubles, of the records' sequence numbers (R, 4), of their log
+        and publish times (2R, 8), of the seconds' and nanoseconds' varints (5, ls), (5, ln), the records'
+        sizes, their channels) for timestamps whose varints have ``ls`` and ``ln`` bytes."""
+        key = (ls, ln)
+        if key in self._templates:
+            return self._templates[key]
+        pieces, doubles, seqs, times, sec, nsec, sizes, channels = [], [], [], [], [], [], [], []
+        at = 0
+
+        def head(size, channel):
+            nonlocal at
+            h = _record_rows(channel, size, 0, 0)[0]
+            seqs.append(at + 11 + np.arange(4))
+            times.extend([at + 15 + np.arange(8), at + 23 + np.arange(8)])
+            sizes.append(_MESSAGE_RECORD.size + size)
+            channels.append(channel)
+            pieces.append(h)
+            at += h.size
+
+        for layout, channel in self.fixed:
+            constant, positions = layout.template()
+            head(constant.size, channel)
+            doubles.append(at + positions)
+            pieces.append(constant.reshape(-1))
+            at += constant.size
+        ts_len = 2 + ls + ln
+        tails = _tf_templates()
+        head(sum(4 + ts_len + template.size for template, _ in tails), self.tf)
+        for template, positions in tails:
+            ft = np.array([0x0A, 2 + ts_len + template.size, 0x0A, ts_len, 0x08], dtype=np.uint8)
+            pieces += [ft, np.zeros(ls, np.uint8), np.array([0x10], np.uint8), np.zeros(ln, np.uint8),
+                       template.reshape(-1)]
+            sec.append(at + 5 + np.arange(ls))
+            nsec.append(at + 6 + ls + np.arange(ln))
+            doubles.append(at + 6 + ls + ln + positions)
+            at += 6 + ls + ln + template.size
+        out = (np.concatenate(pieces), np.concatenate(doubles), np.array(seqs), np.array(times), np.array(sec),
+               np.array(nsec), np.array(sizes), np.array(channels))
+        self._templates[key] = out
+        return out
+
+    def records(self, values: np.ndarray, ns: np.ndarray, seq: np.ndarray) -> tuple:
+        """(channels, log times [ns], the records' bytes, their sizes [B]) of n samples: ``values`` (n, K) every
+        double of a sample's messages in record order, ``ns`` the samples' times [ns], ``seq`` their sequence
+        numbers."""
+        n = len(ns)
+        sec, nsec = np.divmod(np.asarray(ns, dtype=np.int64), _NS_PER_S)
+        vs, ls = _varints(sec)
+        vn, ln = _varints(nsec)
+        key = ls * 16 + ln
+        cuts = [0, *(np.flatnonzero(np.diff(key)) + 1).tolist(), n]  # runs of equal timestamp lengths
+        doubles = np.ascontiguousarray(values, dtype="<f8").view(np.uint8).reshape(n, -1)
+        seq_bytes = np.asarray(seq, dtype="<u4").view(np.uint8).reshape(n, 1, 4)
+        ns_bytes = np.asarray(ns, dtype="<u8").view(np.uint8).reshape(n, 1, 8)
+        data, sizes, channels = [], [], []
+        for a, b in zip(cuts[:-1], cuts[1:]):
+            ls_a, ln_a = int(ls[a]), int(ln[a])
+            template, at_doubles, at_seq, at_times, at_sec, at_nsec, size, channel = self._template(ls_a, ln_a)
+            rows = np.empty((b - a, template.size), dtype=np.uint8)
+            rows[:] = template
+            rows[:, at_doubles] = doubles[a:b]
+            rows[:, at_seq] = seq_bytes[a:b]
+            rows[:, at_times] = ns_bytes[a:b]
+            rows[:, at_sec] = vs[a:b, None, :ls_a]
+            rows[:, at_nsec] = vn[a:b, None, :ln_a]
+            data.append(rows.tobytes())
+            sizes.append(np.tile(size, b - a))
+            channels.append(np.tile(channel, b - a))
+        k = len(self.fixed) + 1
+        return (np.concatenate(channels), np.repeat(ns, k), data[0] if len(data) == 1 else b"".join(data),
+                np.concatenate(sizes))
+
+
 class McapRecorder:
     """Writes a full-car run to an MCAP file as it happens (implements ``fullcar_bullet.run_record.Recorder``).
 
@@ -806,6 +893,7 @@ class McapRecorder:
         self._seq: dict[str, int] = {}
         self._layout: SignalLayout | None = None
         self._encoders: dict[str, _FixedLayout] = {}
+        self._rows: _SampleRecords | None = None
         self._n_written = 0
         self._last_t: float | None = None
         self._last_ns = 0
@@ -883,35 +971,18 @@ class McapRecorder:
         if ns[0] < 0 or (self._last_t is not None and t[0] <= self._last_t) or np.any(np.diff(t) <= 0):
             raise ValueError(f"sample times must be >= 0 and increasing; block starts at t = {t[0]!r} s")
         sig = block.signals
-        state = np.column_stack([t] + [self._column(sig, k, n, 0) for k in lay.state])
-        driver = np.column_stack([t] + [self._column(sig, k, n, 0) for k in lay.driver])
-        per_wheel = [self._column(sig, k, n, len(WHEELS)) for k in lay.wheel]
-        wheel = np.column_stack([t] + [a[:, w] for w in range(len(WHEELS)) for a in per_wheel])
-        fixed = [(TOPIC_STATE, state), (TOPIC_DRIVER, driver), (TOPIC_WHEELS, wheel)]
-        if not lay.driver:
-            del fixed[1]
         if first:
             self._add(TOPIC_SCENE, int(ns[0]), vehicle_scene(self._header, body[0], wheels[0]).SerializeToString())
-        # a sample's records side by side in one row (state, driver, wheels, /tf), the /tf message padded to its
-        # longest timestamps; the rows' masked bytes are the records one after the other
-        seq = np.arange(self._n_written, self._n_written + n)
-        parts, sizes, chans = [], [], []
-        for topic, columns in fixed:
-            rows = self._encoders[topic].encode_rows(columns)
-            ch = self._channels[topic]
-            parts += [_record_rows(ch, rows.shape[1], seq, ns), rows]
-            sizes.append(np.full(n, _MESSAGE_RECORD.size + rows.shape[1]))
-            chans.append(ch)
-        tf, tf_mask = _frame_transform_rows(ns, np.concatenate([body[:, None, :], wheels], axis=1))
-        tf_size = tf_mask.sum(axis=1)
-        parts += [_record_rows(self._channels[TOPIC_TF], tf_size, seq, ns), tf]
-        sizes.append(_MESSAGE_RECORD.size + tf_size)
-        chans.append(self._channels[TOPIC_TF])
-        head = sum(p.shape[1] for p in parts[:-1])
-        full = np.concatenate(parts, axis=1)
-        data = full[np.concatenate([np.ones((n, head), bool), tf_mask], axis=1)].tobytes()
-        k = len(chans)
-        self._writer.add_records(np.tile(chans, n), np.repeat(ns, k), data, np.column_stack(sizes).reshape(-1))
+        # every double of a sample's four messages in the order the records hold them: state, driver and wheel
+        # messages (t, then their signals), the /tf poses
+        columns = [t, *(self._column(sig, k, n, 0) for k in lay.state)]
+        if lay.driver:
+            columns += [t, *(self._column(sig, k, n, 0) for k in lay.driver)]
+        per_wheel = [self._column(sig, k, n, len(WHEELS)) for k in lay.wheel]
+        columns += [t, np.stack(per_wheel, axis=2).reshape(n, -1) if per_wheel else np.zeros((n, 0)), body,
+                    wheels.reshape(n, -1)]
+        values = np.column_stack(columns)
+        self._writer.add_records(*self._rows.records(values, ns, np.arange(self._n_written, self._n_written + n)))
         self._n_written += n
         self._last_t = float(t[-1])
         self._last_ns = int(ns[-1])
@@ -997,6 +1068,9 @@ class McapRecorder:
         self._register_known(TOPIC_TF, FrameTransforms, {
             "units": "m (translation), unit quaternion x y z w (rotation)",
             "frames": json.dumps([BODY_FRAME, *WHEEL_FRAMES])})
+        self._rows = _SampleRecords([(self._encoders[tp], self._channels[tp])
+                                     for tp in (TOPIC_STATE, TOPIC_DRIVER, TOPIC_WHEELS) if tp in self._encoders],
+                                    self._channels[TOPIC_TF])
 
     def _column(self, signals: Mapping[str, np.ndarray], name: str, n: int, width: int) -> np.ndarray:
         arr = np.asarray(signals[name], dtype=np.float64)

@@ -565,36 +565,45 @@ def test_the_bulk_message_path_writes_the_bytes_add_message_writes(chunk_size):
 
 @pytest.mark.parametrize("chunk_size", [256 * 1024, 3000])
 def test_the_recorder_writes_the_file_add_message_writes(tmp_path, monkeypatch, chunk_size):
-    """The recorder lays a block's message records out in numpy and hands them to the writer at once
-    (``_Writer.add_records``); the file is the one mcap's ``add_message`` writes record by record, byte for
-    byte (chunks split where add_message splits them, indexes, statistics), and its messages are the ones the
-    per-field encoding gives."""
-    import struct
+    """The recorder lays a block's message records out in numpy, from one template row per length of the
+    timestamps (mcap_io._SampleRecords), and hands them to the writer at once (``_Writer.add_records``); the
+    file is the one written message by message, each encoded on its own (the fixed layouts field by field,
+    the /tf messages by encode_frame_transforms) and added with mcap's ``add_message``, byte for byte: the
+    same chunks (split where add_message splits them), indexes and statistics. The run crosses whole seconds
+    and every varint length of the nanoseconds."""
+    from datetime import datetime
 
     class Clock:
         @staticmethod
         def now(tz=None):
             return datetime(2026, 1, 1, tzinfo=tz)
 
-    from datetime import datetime
-
     monkeypatch.setattr(mcap_io, "datetime", Clock)
-    record = synthetic_record("baseline", duration=2.0, sample_dt=0.002)
-    bulk = mcap_io._Writer.add_records
+    record = synthetic_record("baseline", duration=2.2, sample_dt=0.001)
+    bulk = mcap_io._SampleRecords.records
 
-    def one_by_one(self, channels, log_times, data, sizes):
-        ends = np.cumsum(sizes)
-        for ch, t, a, b in zip(channels.tolist(), log_times.tolist(), (ends - sizes).tolist(), ends.tolist()):
-            op, length, c, seq, log, pub = struct.unpack_from("<BQHIQQ", data, a)
-            assert (op, length, c, log, pub) == (5, b - a - 9, ch, t, t)
-            self.add_message(ch, t, data[a + 31:b], t, seq)
+    def one_by_one(self, values, ns, seq):
+        """The messages encoded one by one and added with add_message (returns nothing for add_records)."""
+        messages, at = [], 0
+        for layout, channel in self.fixed:
+            width = len(layout.paths)
+            for t, q, msg in zip(ns.tolist(), seq.tolist(), layout.encode(values[:, at:at + width])):
+                messages.append((q, channel, t, msg))
+            at += width
+        tf = mcap_io.encode_frame_transforms(ns, values[:, at:].reshape(len(ns), 5, 7))
+        messages += [(q, self.tf, t, m) for q, t, m in zip(seq.tolist(), ns.tolist(), tf)]
+        messages.sort(key=lambda m: m[0])  # a sample's messages in record order (the sort is stable)
+        for q, channel, t, msg in messages:
+            current["writer"].add_message(channel, t, msg, t, q)
+        return np.zeros(0, int), np.zeros(0, int), b"", np.zeros(0, int)
 
-    files = []
-    for writer in (bulk, one_by_one):
-        monkeypatch.setattr(mcap_io._Writer, "add_records", writer)
+    files, current = [], {}
+    for records in (bulk, one_by_one):
+        monkeypatch.setattr(mcap_io._SampleRecords, "records", records)
         path = tmp_path / f"{len(files)}.mcap"
         with mcap_io.McapRecorder(path, chunk_size=chunk_size) as rec:
             rec.begin(record.header)
+            current["writer"] = rec._writer
             for block in blocks(record):
                 rec.append(block)
             rec.end(record)
@@ -603,20 +612,4 @@ def test_the_recorder_writes_the_file_add_message_writes(tmp_path, monkeypatch, 
     with open(tmp_path / "0.mcap", "rb") as f:
         chunks = len(make_reader(f).get_summary().chunk_indexes)
     assert chunks > 100 if chunk_size == 3000 else chunks >= len(blocks(record))  # split inside the blocks
-    # the rows of a fixed layout are the per-field structured array's bytes
-    layout = mcap_io._FixedLayout(_wheels_descriptor(record))
-    columns = np.random.default_rng(2).normal(size=(7, len(layout.paths)))
-    a = np.empty(7, dtype=layout.dtype)
-    for name, value in layout._constants:
-        a[name] = value
-    for k in range(len(layout.paths)):
-        a[f"d{k}"] = columns[:, k]
-    assert layout.encode_rows(columns).tobytes() == a.tobytes()
-
-
-def _wheels_descriptor(record):
-    """The descriptor of the wheel message of ``record``'s signal layout."""
-    lay = mcap_io.SignalLayout.from_shapes({k: (v.shape[1] if v.ndim == 2 else 0) for k, v in record.signals.items()},
-                                           record.header.units)
-    classes = mcap_io._classes(mcap_io.recording_file(lay))
-    return classes[mcap_io.SCHEMA_WHEELS.rsplit(".", 1)[1]].DESCRIPTOR
+    assert np.array_equal(read_recording(tmp_path / "0.mcap").body_pose, record.body_pose)
