@@ -91,6 +91,7 @@ class _Context:
         self.n = _steps_per_sample(m["simulation"]["sample_dt_s"], dt)
         self.sample_dt = self.n * dt
         self.session: Session | None = None
+        self._understeer: float | None = None  # the driver's understeer gradient K [rad/(m/s^2)]
         g = vehicle.geometry
         self.track = 0.5 * (g.track_front + g.track_rear)
         # the body's plan-view rectangle about the sprung CG (the point the pose is given for): cone hits
@@ -152,14 +153,25 @@ class _Context:
         g = v.geometry
         half_width = 0.5 * g.overall_width  # the body outline is what must stay inside the lanes
         a = v.cg_to_front_axle
-        return course.racing_line(x0, x1, half_width, c["path_margin_m"], ahead=a, behind=g.wheelbase - a)
+        # the line depends on the gates and the van's dimensions alone: every set's run of a manoeuvre (in one
+        # worker) drives the same one, and its QP costs a tenth of a lane change's CPU time
+        key = (course.gates, x0, x1, half_width, c["path_margin_m"], a, g.wheelbase - a)
+        line = _RACING_LINES.get(key)
+        if line is None:
+            line = course.racing_line(x0, x1, half_width, c["path_margin_m"], ahead=a, behind=g.wheelbase - a)
+            if len(_RACING_LINES) >= 16:
+                _RACING_LINES.clear()
+            _RACING_LINES[key] = line
+        return line
 
     def driver(self, path: RefPath) -> PreviewDriver:
         d = self.m["driver"]
         v = self.vehicle
+        if self._understeer is None:  # once per run (a fishhook has twelve drivers)
+            self._understeer = bicycle_understeer_gradient(v)
         return PreviewDriver(path, v.geometry.wheelbase, d["preview_time_s"], d["min_preview_m"],
                              d["feedforward_time_s"], v.steering.max_road_wheel_angle,
-                             understeer_gradient=bicycle_understeer_gradient(v))
+                             understeer_gradient=self._understeer)
 
     def collected(self, *names: str) -> tuple[np.ndarray, dict]:
         """Time [s] and the named signals of everything recorded so far."""
@@ -167,6 +179,9 @@ class _Context:
         s.flush()
         t = np.concatenate([b.t for b in s.blocks])
         return t, {k: np.concatenate([b.signals[k] for b in s.blocks]) for k in names}
+
+
+_RACING_LINES: dict[tuple, RefPath] = {}  # the racing lines computed in this process (_Context.course_path)
 
 
 def _software() -> dict:

@@ -63,6 +63,7 @@ from collections.abc import Mapping, Sequence
 from dataclasses import dataclass, field
 from datetime import UTC, datetime
 from functools import cache, lru_cache
+from itertools import chain
 from pathlib import Path
 
 import lz4.frame
@@ -552,12 +553,21 @@ def _entity(scene: SceneUpdate, entity_id: str, frame: str = WORLD_FRAME, locked
     return e
 
 
+# a LinePrimitive's point as the wire carries it: field 5, a Point3 of 27 bytes with its x, y, z (fields 1-3)
+# all written; _line parses a path's points from these bytes, which gives the message the values that setting
+# each point's fields gives it (and so the same serialisation), in C instead of a Python step per point
+_POINT_WIRE = np.dtype([("tag", "u1", (2,)), ("tx", "u1"), ("x", "<f8"), ("ty", "u1"), ("y", "<f8"), ("tz", "u1"),
+                        ("z", "<f8")])
+
+
 def _line(entity, points: np.ndarray, rgb, thickness: float, z: float) -> None:
     line = entity.lines.add(type=0, thickness=thickness, scale_invariant=False)  # LINE_STRIP
     line.pose.orientation.w = 1.0
-    for x, y in np.asarray(points, dtype=np.float64).reshape(-1, 2).tolist():
-        p = line.points.add()
-        p.x, p.y, p.z = x, y, z
+    xy = np.asarray(points, dtype=np.float64).reshape(-1, 2)
+    wire = np.empty(len(xy), dtype=_POINT_WIRE)
+    wire["tag"], wire["tx"], wire["ty"], wire["tz"] = (5 << 3 | 2, 27), 1 << 3 | 1, 2 << 3 | 1, 3 << 3 | 1
+    wire["x"], wire["y"], wire["z"] = xy[:, 0], xy[:, 1], z
+    line.MergeFromString(wire.tobytes())
     _colour(line.color, rgb)
 
 
@@ -661,7 +671,7 @@ class _MessageIndex(MessageIndex):
         stream.start_record(Opcode.MESSAGE_INDEX)
         stream.write2(self.channel_id)
         stream.write4(len(self.records) * 16)
-        stream.write(np.array(self.records, dtype=np.uint64).reshape(-1).astype("<u8").tobytes())
+        stream.write(np.fromiter(chain.from_iterable(self.records), dtype="<u8", count=2 * len(self.records)).tobytes())
         stream.finish_record()
 
 

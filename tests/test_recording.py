@@ -613,3 +613,23 @@ def test_the_recorder_writes_the_file_add_message_writes(tmp_path, monkeypatch, 
         chunks = len(make_reader(f).get_summary().chunk_indexes)
     assert chunks > 100 if chunk_size == 3000 else chunks >= len(blocks(record))  # split inside the blocks
     assert np.array_equal(read_recording(tmp_path / "0.mcap").body_pose, record.body_pose)
+
+
+def test_a_line_from_its_wire_bytes_is_the_line_point_by_point():
+    """The scene's lines (the reference and the driven path) are parsed from their points' wire bytes; the
+    message serialises as the one whose points are set field by field, also with zeros of either sign, NaN
+    and an empty path."""
+    from foxglove_schemas_protobuf.SceneUpdate_pb2 import SceneUpdate
+
+    rng = np.random.default_rng(4)
+    for points in (rng.normal(size=(500, 2)), np.array([[0.0, -0.0], [-0.0, 0.0], [np.nan, 1.0], [1e300, -1e-300]]),
+                   np.zeros((0, 2))):
+        fast, slow = SceneUpdate(), SceneUpdate()
+        mcap_io._line(mcap_io._entity(fast, "path"), points, (0.1, 0.2, 0.3), 0.05, 0.01)
+        line = mcap_io._entity(slow, "path").lines.add(type=0, thickness=0.05, scale_invariant=False)
+        line.pose.orientation.w = 1.0
+        for x, y in points.tolist():
+            p = line.points.add()
+            p.x, p.y, p.z = x, y, 0.01
+        mcap_io._colour(line.color, (0.1, 0.2, 0.3))
+        assert fast.SerializeToString() == slow.SerializeToString()
