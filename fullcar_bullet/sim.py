@@ -934,10 +934,7 @@ class VanSim:
         get them (kernels.wheel_frames): exact where getLinkStates' come rounded to float32."""
         c = self._const
         if c.direct is not None:
-            sm, fn = c.direct
-            if c.read_state(fn, sm, self.body, c.index, c.kinematics, c.addresses, c.state) != bullet_api.OK:
-                raise pb.error("the state query failed")
-            v = c.state.tolist()
+            v = self._read_direct()
             w = bullet_api.S_WHEELS
             return (tuple(v[0:3]), tuple(v[3:7]), tuple(v[7:10]), tuple(v[10:13]), tuple(zip(v[13:24], v[24:35])),
                     (tuple(v[w:w + 7]), tuple(v[w + 7:w + 14]), tuple(v[w + 14:w + 21]), tuple(v[w + 21:w + 28])))
@@ -946,6 +943,14 @@ class VanSim:
         vel, omg = pb.getBaseVelocity(body, cid)
         js = pb.getJointStates(body, c.state_j, cid)
         return pos, orn, vel, omg, js, c.wheel_poses(c.kinematics, pos, orn, js)
+
+    def _read_direct(self) -> list:
+        """The state array of one state query through pybullet's C API (``bullet_api.S_*``) as a list."""
+        c = self._const
+        sm, fn = c.direct
+        if c.read_state(fn, sm, self.body, c.index, c.kinematics, c.addresses, c.state) != bullet_api.OK:
+            raise pb.error("the state query failed")
+        return c.state.tolist()
 
     def _steering_state(self, js) -> tuple:
         """(FL, FR and rear steer angles [rad], rear axle roll [rad] and roll rate [rad/s]) of the joint states
@@ -957,10 +962,7 @@ class VanSim:
         call it at the sample rate)."""
         c = self._const
         if c.direct is not None:  # the C API's state array read as it is, no joint-state tuples built
-            sm, fn = c.direct
-            if c.read_state(fn, sm, self.body, c.index, c.kinematics, c.addresses, c.state) != bullet_api.OK:
-                raise pb.error("the state query failed")
-            v = c.state.tolist()
+            v = self._read_direct()
             pos, orn, vel, omg = tuple(v[0:3]), tuple(v[3:7]), tuple(v[7:10]), tuple(v[10:13])
             w, jq, ju = bullet_api.S_WHEELS, bullet_api.S_Q, bullet_api.S_U
             wheel_poses = (tuple(v[w:w + 7]), tuple(v[w + 7:w + 14]), tuple(v[w + 14:w + 21]),
@@ -1011,25 +1013,37 @@ class VanSim:
         (``state_j``), the base's position ``pos`` [m], quaternion ``orn``, velocity ``vel`` [m/s] and angular
         velocity ``omg`` [rad/s], and the outputs of the step before (the wheels' frames follow from the base
         and the joints when the samples are taken)."""
+        self._sample_q(steps, [j[0] for j in js], pos, orn, vel, omg)
+
+    def _sample_q(self, steps, q, pos, orn, vel, omg):
+        """:meth:`_sample` with the eleven joint positions ``q`` [m, rad] (``state_j``'s order) in place of the
+        joint states."""
         a, s = self.aero_force, self.samples
         n = s.n
         if n == s.capacity:
             s.grow()
         at = n * ROW_BYTES
-        s._pack(s.bytes, at, steps * self.dt, *pos, *orn, *vel, *omg, js[0][0], js[1][0], js[2][0], js[3][0],
-                js[4][0], js[5][0], js[6][0], js[7][0], js[8][0], js[9][0], js[10][0], a[0], a[1])
+        s._pack(s.bytes, at, steps * self.dt, *pos, *orn, *vel, *omg, *q, a[0], a[1])
         s.bytes[at + OUT_AT:at + ROW_BYTES] = self._out_bytes
         s.n = n + 1
 
     def _sample_now(self) -> None:
         """Sample the present state (the start, or a block's end) and check that it is finite; keep its queries as
         measure() does, for set_controls and the next block's first step."""
-        pos, orn, vel, omg, js, _ = self._state()
-        self._sample(self.steps, js, pos, orn, vel, omg)
+        if self._const.direct is not None:  # the C API's state array as it is
+            v = self._read_direct()
+            pos, orn, vel, omg = tuple(v[0:3]), tuple(v[3:7]), tuple(v[7:10]), tuple(v[10:13])
+            jq, ju = bullet_api.S_Q, bullet_api.S_U
+            self._sample_q(self.steps, v[jq:jq + 11], pos, orn, vel, omg)
+            js, steering = None, (v[jq + 8], v[jq + 9], v[jq + 10], v[jq + 3], v[ju + 3])
+        else:
+            pos, orn, vel, omg, js, _ = self._state()
+            self._sample(self.steps, js, pos, orn, vel, omg)
+            steering = self._steering_state(js)
         # what the driver reads is finite; the guard itself runs on every sample when they are taken
         if not math.isfinite(sum(pos) + sum(orn) + sum(vel) + sum(omg)):
             raise SimulationError(f"the full car diverged at t = {self.t:.3f} s (non-finite body state)")
-        self._measured = (self.steps, pos, orn, vel, omg, js, self._steering_state(js))
+        self._measured = (self.steps, pos, orn, vel, omg, js, steering)
         self.samples.latest = (self.t, pos, orn, vel)
 
     def take_samples(self) -> tuple[dict, SimulationError | None]:
