@@ -9,7 +9,9 @@ the fishhook and the combined scenario for each of four sets in the empty van, a
 each set in each of the three load states. The kernels are warmed first (``pipeline.series.warm`` and one
 run of each kind), then the kinds run in turns, ``--repeats`` times, and the medians of the process's
 CPU time (``time.process_time``) are printed per kind, with the 24 tasks' sum (four sets: each kind's
-median times its count in the job).
+median times its count in the job). Every run computes its racing line anew (in the job only a worker's
+first lane change and first combined run do), so the sum is an upper bound of the job's. To compare with
+another checkout, run this file with ``PYTHONPATH`` set to that checkout, alternating.
 
 ``--sets`` names the sets (the fixed ones of the default job: "initial" and "initial, linearised"; the
 others are case optima and need the cases). ``--check FILE`` also compares every array of the records
@@ -141,8 +143,13 @@ def main(argv=None) -> int:
             return 0
         cpu: dict[tuple, list] = {}
         produced = {}
+        from fullcar_bullet import runner
+
         for r in range(args.repeats):
             for i, (kind, task) in enumerate(todo):
+                # every run computes its racing line (in the job, a worker's first lane change and combined run
+                # of the four sets does; the others find it): an upper bound of the job's cost
+                getattr(runner, "_RACING_LINES", {}).clear()
                 c0 = time.process_time()
                 result = run_recorded(task)
                 cpu.setdefault((kind, task["load_state"], task["set"]["name"]), []).append(time.process_time() - c0)
