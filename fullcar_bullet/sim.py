@@ -552,6 +552,7 @@ class VanSim:
         self.drive_force = 0.0
         self.brake_force = 0.0
         self._brakes = None  # the brake torques [N m] the spin joints' motors were last set to
+        self._brake_force = None  # the brake force [N] they were last computed from
         self.aero_force = (0.0, 0.0, 0.0)
         self.aero_point = (x0, y0, z_cg)
         # outputs of the last step
@@ -688,15 +689,19 @@ class VanSim:
         d_front = -eps_f * (self.last_travel[1] - self.last_travel[0]) / c.track_front
         rate = [(self.steer_to[0] + d_front - fl) / block, (self.steer_to[1] + d_front - fr) / block,
                 (-eps_r * (psi0 + vpsi0 * block) - rs) / block]
-        brakes = [f * self.brake_force for f in c.brake_share]
+        bf = self.brake_force
         if c.reference:  # Bullet's velocity motors drive the steering
+            brakes = [f * bf for f in c.brake_share]
             pb.setJointMotorControlArray(body, c.motor_j, pb.VELOCITY_CONTROL, targetVelocities=rate + [0.0] * 4,
                                          forces=[STEER_MOTOR_FORCE] * 2 + [REAR_STEER_MOTOR_FORCE] + brakes,
                                          physicsClientId=cid)
-        elif brakes != self._brakes:  # the motors keep their setting: sent only when it changes
-            pb.setJointMotorControlArray(body, c.spin_j, pb.VELOCITY_CONTROL, targetVelocities=[0.0] * 4,
-                                         forces=brakes, physicsClientId=cid)
-            self._brakes = brakes
+        elif bf != self._brake_force:  # the brake torques follow from the force: unchanged with it
+            brakes = [f * bf for f in c.brake_share]
+            if brakes != self._brakes:  # the motors keep their setting: sent only when it changes
+                pb.setJointMotorControlArray(body, c.spin_j, pb.VELOCITY_CONTROL, targetVelocities=[0.0] * 4,
+                                             forces=brakes, physicsClientId=cid)
+                self._brakes = brakes
+            self._brake_force = bf
         # what the block sets for the compiled step, each part in one assignment: the steering ramp (start
         # angles, rates, step count), the drive torques on the driven wheels (open differential), the ground's
         # vertical velocities (4, [m/s]; rigs whose "road" moves, zero on a road), the drag and its point
@@ -705,7 +710,8 @@ class VanSim:
         d = self.drive_force
         aero_f, aero_p = self.aero_force, self.aero_point
         gv = (0.0, 0.0, 0.0, 0.0) if ground_velocity is None else ground_velocity
-        _PACK_BLOCK(wb, _BLOCK_AT, *[f * d for f in c.drive_share], *gv, *aero_f, *aero_p)
+        s0, s1, s2, s3 = c.drive_share
+        _PACK_BLOCK(wb, _BLOCK_AT, s0 * d, s1 * d, s2 * d, s3 * d, *gv, *aero_f, *aero_p)
         if c.direct is not None:
             self._advance_direct(n)
         elif c.ray_cast or c.reference:
