@@ -34,9 +34,8 @@ from fullcar_bullet.manoeuvres import (
 from fullcar_bullet.model import VanGeometry, check_dt
 from fullcar_bullet.run_record import RunHeader, RunRecord
 from fullcar_bullet.sampling import UNITS, Session, basic_metrics
-from fullcar_bullet.sim import ROW_POS, ROW_T, Ground, VanSim, euler_from_quaternion
+from fullcar_bullet.sim import ROW_POS, ROW_T, Ground, VanSim, euler_from_quaternion, van_urdf_text
 from fullcar_bullet.tyre import MagicFormulaTyre
-from fullcar_bullet.urdf import urdf_text
 from fullcar_bullet.world import road_heightfield
 from lumped.errors import SimulationError, SuspoptError
 from lumped.evaluation.handling import (
@@ -45,7 +44,6 @@ from lumped.evaluation.handling import (
     YAW_RATIO_TIMES,
     completion_of_steer,
     lateral_displacement,
-    sideslip_angle,
     sine_with_dwell_criteria,
     sine_with_dwell_scalars,
     sine_with_dwell_steer,
@@ -93,6 +91,7 @@ class _Context:
         self.n = _steps_per_sample(m["simulation"]["sample_dt_s"], dt)
         self.sample_dt = self.n * dt
         self.session: Session | None = None
+        self._understeer: float | None = None  # the driver's understeer gradient K [rad/(m/s^2)]
         g = vehicle.geometry
         self.track = 0.5 * (g.track_front + g.track_rear)
         # the body's plan-view rectangle about the sprung CG (the point the pose is given for): cone hits
@@ -115,7 +114,7 @@ class _Context:
                       "shorten": self.shorten, "seed": self.seed, "friction": self.friction, "software": _software(),
                       "git_commit": git_state()[0],
                       "model": "fullcar_bullet: pybullet multibody, ray-cast MF 5.2 tyres with aligning torque"},
-            urdf=urdf_text(v))
+            urdf=van_urdf_text(v))
         self.session = Session(header, self.recorder)
         return self.session
 
@@ -154,14 +153,25 @@ class _Context:
         g = v.geometry
         half_width = 0.5 * g.overall_width  # the body outline is what must stay inside the lanes
         a = v.cg_to_front_axle
-        return course.racing_line(x0, x1, half_width, c["path_margin_m"], ahead=a, behind=g.wheelbase - a)
+        # the line depends on the gates and the van's dimensions alone: every set's run of a manoeuvre (in one
+        # worker) drives the same one, and its QP costs a tenth of a lane change's CPU time
+        key = (course.gates, x0, x1, half_width, c["path_margin_m"], a, g.wheelbase - a)
+        line = _RACING_LINES.get(key)
+        if line is None:
+            line = course.racing_line(x0, x1, half_width, c["path_margin_m"], ahead=a, behind=g.wheelbase - a)
+            if len(_RACING_LINES) >= 16:
+                _RACING_LINES.clear()
+            _RACING_LINES[key] = line
+        return line
 
     def driver(self, path: RefPath) -> PreviewDriver:
         d = self.m["driver"]
         v = self.vehicle
+        if self._understeer is None:  # once per run (a fishhook has twelve drivers)
+            self._understeer = bicycle_understeer_gradient(v)
         return PreviewDriver(path, v.geometry.wheelbase, d["preview_time_s"], d["min_preview_m"],
                              d["feedforward_time_s"], v.steering.max_road_wheel_angle,
-                             understeer_gradient=bicycle_understeer_gradient(v))
+                             understeer_gradient=self._understeer)
 
     def collected(self, *names: str) -> tuple[np.ndarray, dict]:
         """Time [s] and the named signals of everything recorded so far."""
@@ -169,6 +179,9 @@ class _Context:
         s.flush()
         t = np.concatenate([b.t for b in s.blocks])
         return t, {k: np.concatenate([b.signals[k] for b in s.blocks]) for k in names}
+
+
+_RACING_LINES: dict[tuple, RefPath] = {}  # the racing lines computed in this process (_Context.course_path)
 
 
 def _software() -> dict:
@@ -188,6 +201,45 @@ def _course_of(velocity, orientation) -> float:
     (quaternion x, y, z, w)."""
     vx, vy = velocity[0], velocity[1]
     return math.atan2(vy, vx) if vx * vx + vy * vy > 0.25 else euler_from_quaternion(orientation)[2]
+
+
+def sample_sideslip(vx: float, vy: float, yaw: float) -> float:
+    """:func:`lumped.evaluation.handling.sideslip_angle` of one sample [rad], the same value bit for bit (the
+    same numpy functions on the same operands) without its array handling, which cost 13 us a sample.
+
+    ``vx``, ``vy``: the CG's world velocity [m/s]; ``yaw``: the yaw angle [rad].
+    """
+    c, s = np.cos(yaw), np.sin(yaw)
+    u, v = c * vx + s * vy, -s * vx + c * vy
+    return float(np.arctan2(v, u)) if np.hypot(vx, vy) >= SIDESLIP_MIN_SPEED else 0.0
+
+
+def sideslip_beyond(vx: float, vy: float, yaw: float, limit: float) -> bool:
+    """Whether ``abs(sample_sideslip(vx, vy, yaw)) > limit``: decided with math's functions where their
+    angle is far from the limit and the speed far from the minimum (their values and numpy's differ in the
+    last bits at most), else by :func:`sample_sideslip` itself; a fraction of its cost on most samples.
+
+    ``vx``, ``vy``: the CG's world velocity [m/s]; ``yaw``: the yaw angle [rad]; ``limit``: the sideslip
+    angle [rad] >= 0.
+    """
+    c, s = math.cos(yaw), math.sin(yaw)
+    beta = math.atan2(-s * vx + c * vy, c * vx + s * vy)
+    if abs(beta) < limit * (1.0 - 1e-9) or math.hypot(vx, vy) < SIDESLIP_MIN_SPEED * (1.0 - 1e-9):
+        return False
+    return abs(sample_sideslip(vx, vy, yaw)) > limit
+
+
+def sample_two_wheel_lift(clearance) -> float:
+    """:func:`lumped.evaluation.handling.two_wheel_lift` of one sample [m], the same value: the larger of the
+    two sides' smaller clearance, with Python's min and max where they agree with numpy's (no NaN, no zero,
+    whose sign numpy's minimum may pick differently), else numpy's own.
+
+    ``clearance``: the four wheels' clearance above the road FL, FR, RL, RR [m].
+    """
+    c0, c1, c2, c3 = clearance
+    if c0 * c1 * c2 * c3 != 0.0 and c0 == c0 and c1 == c1 and c2 == c2 and c3 == c3:
+        return max(min(c0, c2), min(c1, c3))
+    return two_wheel_lift(clearance)
 
 
 def _finish(ctx: _Context, summary: dict) -> RunRecord:
@@ -912,14 +964,14 @@ def _run_fishhook_once(ctx: _Context, speed: float, first: float, amplitude: flo
                         break
             session.sample(m, hw, speed if phase == "run_in" else float("nan"), 0.0)
             if phase != "run_in":
-                lift = two_wheel_lift(m.clearance)
+                lift = sample_two_wheel_lift(m.clearance)
                 out["max_two_wheel_lift"] = max(out["max_two_wheel_lift"], lift)
                 out["any_wheel_lift"] = out["any_wheel_lift"] or any(m.wheel_lift)
                 if lift >= lift_limit and not out["tip_up"]:
                     out["tip_up"] = True
                     session.event(t, "two_wheel_lift", lift=lift)
-                beta = sideslip_angle(m.velocity[0], m.velocity[1], m.yaw)
-                if abs(beta) > beta_limit and m.speed >= SIDESLIP_MIN_SPEED:
+                if m.speed >= SIDESLIP_MIN_SPEED and sideslip_beyond(m.velocity[0], m.velocity[1], m.yaw, beta_limit):
+                    beta = sample_sideslip(m.velocity[0], m.velocity[1], m.yaw)
                     # a spin: the test driver would abort; what follows says nothing about the suspension
                     out.update(loss_of_control=True, loss_of_control_time=session.t_offset + t,
                                loss_of_control_speed=m.speed, loss_of_control_sideslip=beta)

@@ -72,9 +72,12 @@ point).
 
 from __future__ import annotations
 
+import atexit
 import math
+import shutil
 import struct
 import tempfile
+import weakref
 from dataclasses import dataclass
 from pathlib import Path
 from types import SimpleNamespace
@@ -132,7 +135,7 @@ from fullcar_bullet.model import (
     static_wheel_loads,
 )
 from fullcar_bullet.tyre import MagicFormulaTyre, side_of
-from fullcar_bullet.urdf import build_urdf, check_urdf, links_for
+from fullcar_bullet.urdf import check_urdf, links_for, urdf_text
 from lumped.errors import SimulationError
 from lumped.models.kernels import pack_leg
 from lumped.vehicle.characteristics import AntiRollBar, SuspensionLeg
@@ -161,6 +164,12 @@ ROW_T, ROW_POS, ROW_ORN, ROW_VEL, ROW_OMG, ROW_JOINTS, ROW_AERO, ROW_OUT = 0, 1,
 ROW_SIZE = ROW_OUT + OUT_SUM_FY + 1
 assert ROW_OUT == bullet_api.SAMPLE_HEAD  # the compiled block (bullet_api.van_block) writes the same rows
 ROW_BYTES, OUT_AT = 8 * ROW_SIZE, 8 * ROW_OUT  # a row's bytes, and where the outputs start
+# what VanSim.advance sets in the step's state array per block, packed as doubles at these byte offsets: the
+# steering ramp (start angles, rates, step count: C_REF .. C_K) and the drive torques, ground velocities and
+# drag with its point (W_DRIVE .. W_SIZE)
+_PACK_RAMP, _RAMP_AT = struct.Struct(f"@{C_K + 1 - C_REF}d").pack_into, 8 * (W_CTL + C_REF)
+_PACK_BLOCK, _BLOCK_AT = struct.Struct(f"@{W_SIZE - W_DRIVE}d").pack_into, 8 * W_DRIVE
+assert C_K + 1 - C_REF == 7 and W_SIZE - W_DRIVE == 14
 
 
 @dataclass(frozen=True)
@@ -235,6 +244,66 @@ class Samples:
     def grow(self) -> None:
         """Double the rows allocated (the rows written are kept)."""
         self._alloc(np.concatenate([self.rows, np.empty_like(self.rows)]))
+
+
+# What a van's set-up derives from its vehicle alone, kept while that (frozen) Vehicle object lives: a fishhook
+# builds twelve vans of one vehicle, a worker runs many tasks on one, and the links and the URDF file cost
+# about a third of a van's set-up. Keyed by the object's id, checked by a weak reference.
+_DERIVED: dict[int, tuple] = {}
+_URDF_FILES: dict[str, Path] = {}  # URDF text -> a file holding it (in a folder removed at exit)
+
+
+def _derived(vehicle: Vehicle) -> dict:
+    key = id(vehicle)
+    hit = _DERIVED.get(key)
+    if hit is not None and hit[0]() is vehicle:
+        return hit[1]
+
+    def forget(ref, key=key):
+        if key in _DERIVED and _DERIVED[key][0] is ref:
+            del _DERIVED[key]
+
+    data: dict = {}
+    _DERIVED[key] = (weakref.ref(vehicle, forget), data)
+    return data
+
+
+def van_links_of(vehicle: Vehicle) -> tuple:
+    """The van model's links of ``vehicle`` (:func:`fullcar_bullet.urdf.links_for`), computed once per vehicle
+    object (treat them as read-only).
+
+    ``vehicle``: the vehicle in its load state.
+    """
+    data = _derived(vehicle)
+    if "links" not in data:
+        data["links"] = tuple(links_for(vehicle, "van"))
+    return data["links"]
+
+
+def van_urdf_text(vehicle: Vehicle) -> str:
+    """The van's URDF document (:func:`fullcar_bullet.urdf.urdf_text`), computed once per vehicle object.
+
+    ``vehicle``: the vehicle in its load state.
+    """
+    data = _derived(vehicle)
+    if "urdf" not in data:
+        data["urdf"] = urdf_text(vehicle)
+    return data["urdf"]
+
+
+def _van_urdf(vehicle: Vehicle) -> Path:
+    """A file holding the van's URDF (the same text, the same file), written once per process."""
+    text = van_urdf_text(vehicle)
+    path = _URDF_FILES.get(text)
+    if path is None or not path.is_file():
+        folder = _URDF_FILES.get("")
+        if folder is None or not folder.is_dir():
+            folder = _URDF_FILES[""] = Path(tempfile.mkdtemp(prefix="suspopt_urdf_"))
+            atexit.register(shutil.rmtree, folder, True)
+        path = folder / f"van_{len(_URDF_FILES)}.urdf"
+        path.write_text(text)
+        _URDF_FILES[text] = path
+    return path
 
 
 def front_strut_forces(leg: SuspensionLeg, bar: AntiRollBar, geo: FrontGeometry):
@@ -408,7 +477,7 @@ class VanSim:
     # ------------------------------------------------------------------------------------------------
     def _setup(self, urdf, start, speed, yaw_rate, steer):
         v, geo = self.vehicle, self.geometry
-        links = links_for(v, "van")
+        links = van_links_of(v)
         hf = self.ground.heightfield
         if not self.ground.ray_cast:
             # the step looks the road up itself (kernels.road_from_ground); nothing in Bullet touches the
@@ -432,14 +501,12 @@ class VanSim:
         pitch = (s0f - s0r) / l
         x0, y0, yaw0 = (float(c) for c in start)
         orn = pb.getQuaternionFromEuler([0.0, pitch, yaw0])
-        with tempfile.TemporaryDirectory(prefix="suspopt_urdf_") as tmp:
-            if urdf is None:
-                path = build_urdf(v, Path(tmp) / "transit_connect.urdf")
-            else:
-                path = Path(urdf)
-                check_urdf(path, v)
-            self.model = world.load_model(self.cid, str(path), links, (x0, y0, z_cg), orn,
-                                          spin_joints=SPIN_JOINTS)
+        if urdf is None:
+            path = _van_urdf(v)
+        else:
+            path = Path(urdf)
+            check_urdf(path, v)
+        self.model = world.load_model(self.cid, str(path), links, (x0, y0, z_cg), orn, spin_joints=SPIN_JOINTS)
         m = self.model
         self.body = m.body
         self.susp_j = [m.index(n) for n in SUSPENSION_JOINTS]
@@ -473,16 +540,19 @@ class VanSim:
         # the step's state in one array (fullcar_bullet.kernels.W_*), with views of its parts: the carcass
         # deflections ux (4), uy (4) [m] of the relaxation model and the outputs of the last step (OUT_*)
         self._work = np.zeros(W_SIZE)
+        self._work_bytes = memoryview(self._work).cast("B")
         self._slip = self._work[W_SLIP:W_SLIP + 8]
         self._out = self._work[W_OUT:W_OUT + OUT_SIZE]
         self.samples: Samples | None = None  # record_samples
         # the energy budget of the plausibility guard (see _check_plausible): the start's kinetic energy
         self.start_z = z_cg
+        self._inertias = (v.mass.sprung_roll_inertia, v.mass.sprung_pitch_inertia, v.mass.sprung_yaw_inertia)
         self.start_energy = 0.5 * self.total_mass * (speed * speed) + 0.5 * v.mass.sprung_yaw_inertia * yaw_rate ** 2
         self.steer_to = [float(steer[0]), float(steer[1])]
         self.drive_force = 0.0
         self.brake_force = 0.0
         self._brakes = None  # the brake torques [N m] the spin joints' motors were last set to
+        self._brake_force = None  # the brake force [N] they were last computed from
         self.aero_force = (0.0, 0.0, 0.0)
         self.aero_point = (x0, y0, z_cg)
         # outputs of the last step
@@ -537,6 +607,8 @@ class VanSim:
         direct = None if ray_cast or self.reference_step else bullet_api.direct_client(self.cid, self.body, state_j)
         return SimpleNamespace(
             direct=direct, index=bullet_api.joint_indices(self.cid, self.body, state_j), scratch=np.zeros(9),
+            read_state=bullet_api.read_state_entry() if direct is not None else None,
+            van_block=bullet_api.van_block_entry() if direct is not None else None,
             addresses=np.zeros(2, dtype=np.int64), no_rows=np.zeros((1, ROW_SIZE)), state=np.zeros(bullet_api.S_SIZE),
             ray_cast=ray_cast, ground=gnd, grid=grid, ray_offsets=offsets, packed=packed, kinematics=kin,
             state_j=state_j, torque_j=self.torque_j,
@@ -607,35 +679,39 @@ class VanSim:
         # costs Bullet's constraint solver, about 0.3-0.5x a bare step)
         measured = self._measured if self._measured is not None and self._measured[0] == self.steps else None
         if measured is not None:  # measure() read them at this step
-            js = measured[5]
-            steer_states = (js[8], js[9], js[10], js[3])
+            fl, fr, rs, psi0, vpsi0 = measured[6]
         else:
-            steer_states = pb.getJointStates(body, c.steer_state_j, physicsClientId=cid)
-        fl, fr, rs, (psi0, vpsi0) = steer_states[0][0], steer_states[1][0], steer_states[2][0], steer_states[3][:2]
+            st = pb.getJointStates(body, c.steer_state_j, physicsClientId=cid)
+            fl, fr, rs, (psi0, vpsi0) = st[0][0], st[1][0], st[2][0], st[3][:2]
         eps_f, eps_r = c.roll_steer
         block = n * dt
         # roll steer: the front wheels out of the turn by eps_f x suspension roll, the rear axle into it
         d_front = -eps_f * (self.last_travel[1] - self.last_travel[0]) / c.track_front
         rate = [(self.steer_to[0] + d_front - fl) / block, (self.steer_to[1] + d_front - fr) / block,
                 (-eps_r * (psi0 + vpsi0 * block) - rs) / block]
-        brakes = [f * self.brake_force for f in c.brake_share]
+        bf = self.brake_force
         if c.reference:  # Bullet's velocity motors drive the steering
+            brakes = [f * bf for f in c.brake_share]
             pb.setJointMotorControlArray(body, c.motor_j, pb.VELOCITY_CONTROL, targetVelocities=rate + [0.0] * 4,
                                          forces=[STEER_MOTOR_FORCE] * 2 + [REAR_STEER_MOTOR_FORCE] + brakes,
                                          physicsClientId=cid)
-        elif brakes != self._brakes:  # the motors keep their setting: sent only when it changes
-            pb.setJointMotorControlArray(body, c.spin_j, pb.VELOCITY_CONTROL, targetVelocities=[0.0] * 4,
-                                         forces=brakes, physicsClientId=cid)
-            self._brakes = brakes
+        elif bf != self._brake_force:  # the brake torques follow from the force: unchanged with it
+            brakes = [f * bf for f in c.brake_share]
+            if brakes != self._brakes:  # the motors keep their setting: sent only when it changes
+                pb.setJointMotorControlArray(body, c.spin_j, pb.VELOCITY_CONTROL, targetVelocities=[0.0] * 4,
+                                             forces=brakes, physicsClientId=cid)
+                self._brakes = brakes
+            self._brake_force = bf
         # what the block sets for the compiled step, each part in one assignment: the steering ramp (start
         # angles, rates, step count), the drive torques on the driven wheels (open differential), the ground's
         # vertical velocities (4, [m/s]; rigs whose "road" moves, zero on a road), the drag and its point
-        work = self._work
-        work[W_CTL + C_REF:W_CTL + C_K + 1] = (fl, fr, rs, *rate, 0.0)
+        work, wb = self._work, self._work_bytes
+        _PACK_RAMP(wb, _RAMP_AT, fl, fr, rs, *rate, 0.0)  # packed as doubles: numpy's tuple assignment cost more
         d = self.drive_force
         aero_f, aero_p = self.aero_force, self.aero_point
         gv = (0.0, 0.0, 0.0, 0.0) if ground_velocity is None else ground_velocity
-        work[W_DRIVE:W_SIZE] = (*[f * d for f in c.drive_share], *gv, *aero_f, *aero_p)
+        s0, s1, s2, s3 = c.drive_share
+        _PACK_BLOCK(wb, _BLOCK_AT, s0 * d, s1 * d, s2 * d, s3 * d, *gv, *aero_f, *aero_p)
         if c.direct is not None:
             self._advance_direct(n)
         elif c.ray_cast or c.reference:
@@ -648,7 +724,7 @@ class VanSim:
             TORQUE, WORLD = pb.TORQUE_CONTROL, pb.WORLD_FRAME
             state_j, torque_j, van, packed, grid = c.state_j, c.torque_j, c.van_step, c.packed, c.grid
             # the first step's states: what measure() read at this step, if it did
-            ahead = None if measured is None else measured[1:]
+            ahead = None if measured is None else measured[1:6]
             s0, take, every, due = self._sampling()
             for j in range(n):
                 if ahead is None:
@@ -700,9 +776,8 @@ class VanSim:
                 s.grow()
             rows, row = s.rows, s.n
         sm, fn = c.direct
-        code, done, row = bullet_api.van_block(fn, sm, self.body, pb.TORQUE_CONTROL, pb.WORLD_FRAME, c.index, c.packed,
-                                               c.grid, self._work, n, c.scratch, c.addresses, rows, row, every, due,
-                                               s0, self.dt)
+        code, done, row = c.van_block(fn, sm, self.body, pb.TORQUE_CONTROL, pb.WORLD_FRAME, c.index, c.packed, c.grid,
+                                      self._work, n, c.scratch, c.addresses, rows, row, every, due, s0, self.dt)
         if s is not None:
             s.n = row
         if code != bullet_api.OK:
@@ -820,10 +895,9 @@ class VanSim:
         """The body's kinetic and potential energy [J] from the CG velocity ``vel`` (x, y, z) [m/s], the body
         rates ``rates`` (roll, pitch about the body axes, yaw) [rad/s] and the CG height ``z`` [m] (floats or
         arrays)."""
-        ms, m = self.vehicle.mass, self.total_mass
+        (i_roll, i_pitch, i_yaw), m = self._inertias, self.total_mass
         kinetic = 0.5 * m * (vel[0] ** 2 + vel[1] ** 2 + vel[2] ** 2) + 0.5 * (
-            ms.sprung_roll_inertia * rates[0] ** 2 + ms.sprung_pitch_inertia * rates[1] ** 2
-            + ms.sprung_yaw_inertia * rates[2] ** 2)
+            i_roll * rates[0] ** 2 + i_pitch * rates[1] ** 2 + i_yaw * rates[2] ** 2)
         return kinetic + m * GRAVITY * (z - self.start_z)
 
     def _energy_budget(self, t):
@@ -866,10 +940,7 @@ class VanSim:
         get them (kernels.wheel_frames): exact where getLinkStates' come rounded to float32."""
         c = self._const
         if c.direct is not None:
-            sm, fn = c.direct
-            if bullet_api.read_state(fn, sm, self.body, c.index, c.kinematics, c.addresses, c.state) != bullet_api.OK:
-                raise pb.error("the state query failed")
-            v = c.state.tolist()
+            v = self._read_direct()
             w = bullet_api.S_WHEELS
             return (tuple(v[0:3]), tuple(v[3:7]), tuple(v[7:10]), tuple(v[10:13]), tuple(zip(v[13:24], v[24:35])),
                     (tuple(v[w:w + 7]), tuple(v[w + 7:w + 14]), tuple(v[w + 14:w + 21]), tuple(v[w + 21:w + 28])))
@@ -879,14 +950,37 @@ class VanSim:
         js = pb.getJointStates(body, c.state_j, cid)
         return pos, orn, vel, omg, js, c.wheel_poses(c.kinematics, pos, orn, js)
 
+    def _read_direct(self) -> list:
+        """The state array of one state query through pybullet's C API (``bullet_api.S_*``) as a list."""
+        c = self._const
+        sm, fn = c.direct
+        if c.read_state(fn, sm, self.body, c.index, c.kinematics, c.addresses, c.state) != bullet_api.OK:
+            raise pb.error("the state query failed")
+        return c.state.tolist()
+
+    def _steering_state(self, js) -> tuple:
+        """(FL, FR and rear steer angles [rad], rear axle roll [rad] and roll rate [rad/s]) of the joint states
+        ``js`` (``state_j``'s order): what the next block's steering ramp starts from."""
+        return js[8][0], js[9][0], js[10][0], js[3][0], js[3][1]
+
     def measure(self) -> Measurement:
         """The state after the last step (one state query on pybullet's C API, else three pybullet queries;
         call it at the sample rate)."""
-        pos, orn, vel, omg, js, wheel_poses = self._state()
+        c = self._const
+        if c.direct is not None:  # the C API's state array read as it is, no joint-state tuples built
+            v = self._read_direct()
+            pos, orn, vel, omg = tuple(v[0:3]), tuple(v[3:7]), tuple(v[7:10]), tuple(v[10:13])
+            w, jq, ju = bullet_api.S_WHEELS, bullet_api.S_Q, bullet_api.S_U
+            wheel_poses = (tuple(v[w:w + 7]), tuple(v[w + 7:w + 14]), tuple(v[w + 14:w + 21]),
+                           tuple(v[w + 21:w + 28]))
+            js, steering = None, (v[jq + 8], v[jq + 9], v[jq + 10], v[jq + 3], v[ju + 3])
+        else:
+            pos, orn, vel, omg, js, wheel_poses = self._state()
+            steering = self._steering_state(js)
         roll, pitch, yaw, p, q = self._checked_state(self.t, pos, orn, vel, omg)
         r = omg[2]  # yaw velocity about the vertical (ISO 8855 intermediate axes); p, q about the body axes
         # what set_controls and the next advance read at this step (the same state: no extra queries)
-        self._measured = (self.steps, pos, orn, vel, omg, js)
+        self._measured = (self.steps, pos, orn, vel, omg, js, steering)
         fx, fy = self.last_force
         cy, sy = math.cos(yaw), math.sin(yaw)
         m = self.total_mass
@@ -894,12 +988,12 @@ class VanSim:
         return Measurement(
             t=self.t, position=pos, orientation=orn, roll=roll, pitch=pitch, yaw=yaw,
             roll_rate=p, pitch_rate=q, yaw_rate=r, velocity=vel, speed=math.hypot(vel[0], vel[1]),
-            ax=(fx * cy + fy * sy) / m, ay=(-fx * sy + fy * cy) / m, steer=(js[8][0], js[9][0]),
+            ax=(fx * cy + fy * sy) / m, ay=(-fx * sy + fy * cy) / m, steer=steering[:2],
             Fz=fz, Fx=tuple(self.last_Fx), Fy=tuple(self.last_Fy), travel=tuple(self.last_travel),
             wheel_lift=(0.0 if f0 > 0.0 else 1.0, 0.0 if f1 > 0.0 else 1.0, 0.0 if f2 > 0.0 else 1.0,
                         0.0 if f3 > 0.0 else 1.0),
             clearance=tuple(self.last_clearance), wheel_poses=wheel_poses,
-            rear_steer=js[10][0])
+            rear_steer=steering[2])
 
     # ------------------------------------------------------------------------------------------------
     # Samples inside the step loop (a ride records 500 per second): the same state as measure() at the same
@@ -925,25 +1019,37 @@ class VanSim:
         (``state_j``), the base's position ``pos`` [m], quaternion ``orn``, velocity ``vel`` [m/s] and angular
         velocity ``omg`` [rad/s], and the outputs of the step before (the wheels' frames follow from the base
         and the joints when the samples are taken)."""
+        self._sample_q(steps, [j[0] for j in js], pos, orn, vel, omg)
+
+    def _sample_q(self, steps, q, pos, orn, vel, omg):
+        """:meth:`_sample` with the eleven joint positions ``q`` [m, rad] (``state_j``'s order) in place of the
+        joint states."""
         a, s = self.aero_force, self.samples
         n = s.n
         if n == s.capacity:
             s.grow()
         at = n * ROW_BYTES
-        s._pack(s.bytes, at, steps * self.dt, *pos, *orn, *vel, *omg, js[0][0], js[1][0], js[2][0], js[3][0],
-                js[4][0], js[5][0], js[6][0], js[7][0], js[8][0], js[9][0], js[10][0], a[0], a[1])
+        s._pack(s.bytes, at, steps * self.dt, *pos, *orn, *vel, *omg, *q, a[0], a[1])
         s.bytes[at + OUT_AT:at + ROW_BYTES] = self._out_bytes
         s.n = n + 1
 
     def _sample_now(self) -> None:
         """Sample the present state (the start, or a block's end) and check that it is finite; keep its queries as
         measure() does, for set_controls and the next block's first step."""
-        pos, orn, vel, omg, js, _ = self._state()
-        self._sample(self.steps, js, pos, orn, vel, omg)
+        if self._const.direct is not None:  # the C API's state array as it is
+            v = self._read_direct()
+            pos, orn, vel, omg = tuple(v[0:3]), tuple(v[3:7]), tuple(v[7:10]), tuple(v[10:13])
+            jq, ju = bullet_api.S_Q, bullet_api.S_U
+            self._sample_q(self.steps, v[jq:jq + 11], pos, orn, vel, omg)
+            js, steering = None, (v[jq + 8], v[jq + 9], v[jq + 10], v[jq + 3], v[ju + 3])
+        else:
+            pos, orn, vel, omg, js, _ = self._state()
+            self._sample(self.steps, js, pos, orn, vel, omg)
+            steering = self._steering_state(js)
         # what the driver reads is finite; the guard itself runs on every sample when they are taken
         if not math.isfinite(sum(pos) + sum(orn) + sum(vel) + sum(omg)):
             raise SimulationError(f"the full car diverged at t = {self.t:.3f} s (non-finite body state)")
-        self._measured = (self.steps, pos, orn, vel, omg, js)
+        self._measured = (self.steps, pos, orn, vel, omg, js, steering)
         self.samples.latest = (self.t, pos, orn, vel)
 
     def take_samples(self) -> tuple[dict, SimulationError | None]:
