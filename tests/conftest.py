@@ -33,17 +33,23 @@ def paper_optima(vehicle):
     return out
 
 
-# The modules that take most of the suite's time, heaviest first (measured per module with
-# --durations=0 on the 2-core machine: the Dask-cluster and end-to-end pipeline modules, then the full-car
-# manoeuvre modules). pytest-xdist's --dist loadscope gives each worker one module at a time in collection
-# order (--no-loadscope-reorder keeps that order instead of sorting modules by their number of tests), so
-# starting with these -- the longest jobs first -- leaves the quick modules to fill in at the end and both
-# cores finish together instead of one idling while the other runs a long module it picked up last. The
-# second is not a Dask-cluster module, so the two workers do not start their clusters at the same moment
-# (every cluster worker of the machine warms its kernels under one lock, pipeline.engine.WorkerSetup).
-HEAVY_FIRST = ("test_pipeline.py", "test_roll_comparison.py", "test_sweep.py", "test_cases.py", "test_outputs.py",
-               "test_series.py", "test_inspection.py", "test_fullcar_steady_state.py", "test_own_vehicle.py",
-               "test_fullcar_dlc.py", "test_fullcar_manoeuvres.py", "test_replay.py")
+# The modules that take most of the suite's time, heaviest first (measured per module with tests/cpu_log.py
+# on the 2-core machine, CPU and wall time: the Dask-cluster and end-to-end pipeline modules, the modules
+# that compile kernels cold, draw figures or start processes, then the full-car manoeuvre modules).
+# pytest-xdist's --dist loadscope gives each worker one module at a time in collection order
+# (--no-loadscope-reorder keeps that order instead of sorting modules by their number of tests), so starting
+# with these -- the longest jobs first -- leaves the quick modules (under about 3 s each) to fill in at the
+# end and both cores finish together instead of one idling while the other runs a long module it picked up
+# last (test_schedule.py, 55 s at a load of 8, and test_kernel_warmup.py, when not listed: the other
+# worker idled for the last 33 s). The second is not a Dask-cluster module, so the two workers do not start
+# their clusters at the same moment (every cluster worker of the machine warms its kernels under one lock,
+# pipeline.engine.WorkerSetup).
+HEAVY_FIRST = ("test_pipeline.py", "test_roll_comparison.py", "test_sweep.py", "test_inspection.py",
+               "test_schedule.py", "test_outputs.py", "test_kernel_warmup.py", "test_own_vehicle.py",
+               "test_series.py", "test_determinism.py", "test_cases.py", "test_shape.py",
+               "test_fullcar_steady_state.py", "test_characteristics.py", "test_schemas.py", "test_fullcar_step.py",
+               "test_fullcar_cross_fidelity.py", "test_loader_properties.py", "test_fullcar_dlc.py",
+               "test_fullcar_manoeuvres.py", "test_fullcar_ride.py", "test_replay.py", "test_half_car.py")
 
 
 def pytest_collection_modifyitems(config, items):

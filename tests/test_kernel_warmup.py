@@ -6,6 +6,8 @@ import os
 import subprocess
 import sys
 
+import pytest
+
 from lumped.models.warm_kernels import compiled
 from pipeline.job import _KernelWarmup
 
@@ -19,12 +21,42 @@ def _python(code_or_module: list[str], cache: str | None) -> str:
                           check=True).stdout
 
 
-def test_the_warm_up_process_fills_an_empty_cache(tmp_path):
-    cache = str(tmp_path / "numba")
-    probe = ["-c", "from lumped.models.warm_kernels import compiled; print(compiled('quarter'), compiled('half'))"]
-    assert _python(probe, cache).split() == ["False", "False"]
-    assert _python(["-m", "lumped.models.warm_kernels", "quarter"], cache).split() == ["quarter"]
-    assert _python(probe, cache).split() == ["True", "False"]
+# One process with an empty cache compiles the lumped kernels as a cold job does, for the two tests below (a
+# cold compile of the quarter car is about 7 CPU-s: it is paid once): it reads the cache index first, runs the
+# job's background compile of the quarter car (the module's ``__main__``, as ``python -m
+# lumped.models.warm_kernels quarter`` runs it), reads the index again, then runs the half car, whose loop is
+# compiled after the quarter car's, and prints, per RK4 loop, how many of its LLVM lines call the stops
+_COLD = """
+import runpy
+import sys
+from lumped.models.warm_kernels import compiled
+print(compiled("quarter"), compiled("half"))
+del sys.modules["lumped.models.warm_kernels"]  # run_module runs the module afresh, as python -m does
+sys.argv = ["warm_kernels", "quarter"]
+runpy.run_module("lumped.models.warm_kernels", run_name="__main__")
+from lumped.models.warm_kernels import compiled
+print(compiled("quarter"), compiled("half"))
+from lumped.excitation import inputs
+from lumped.models import half_car, kernels
+from lumped.vehicle.description import load_vehicle
+road = inputs.sine(0.01, 2.0, 0.05, 1e-3)
+half_car.simulate(half_car.HalfCarParams.from_vehicle(load_vehicle(), "nonlinear", "nonlinear"), road, road)
+for loop in (kernels.quarter_car_rk4, kernels.half_car_rk4):
+    llvm = loop.inspect_llvm(loop.signatures[0])
+    print(sum("call" in ln and "_stop_force" in ln for ln in llvm.splitlines()))
+"""
+
+
+@pytest.fixture(scope="module")
+def cold(tmp_path_factory):
+    """The output lines of _COLD, run in a fresh process with an empty numba cache."""
+    return _python(["-c", _COLD], str(tmp_path_factory.mktemp("numba"))).splitlines()
+
+
+def test_the_warm_up_process_fills_an_empty_cache(cold):
+    assert cold[0].split() == ["False", "False"]
+    assert cold[1].split() == ["quarter"]  # the job's background compile prints each model when it is done
+    assert cold[2].split() == ["True", "False"]
 
 
 def test_no_background_compile_when_cached_or_nothing_to_overlap():
@@ -56,28 +88,10 @@ def test_a_workers_cache_is_seeded_from_the_caches_beside_the_sources(tmp_path):
     assert {f: f.stat().st_ino for f in worker.rglob("*") if f.is_file()} == copied  # not replaced
 
 
-def test_the_stops_stay_out_of_line_whichever_loop_compiles_first(tmp_path):
+def test_the_stops_stay_out_of_line_whichever_loop_compiles_first(cold):
     # numba's forceinline is inherited by a helper compiled inside an LLVM-inlined look-up, and both loops
     # call such look-ups; the stops' helper sets it False, so the loop compiled second does not inline the
     # stops compiled inside the first (inlined, they made the half car's loop 23 % slower when the quarter
-    # car's compiled first, the job's warm-up order)
-    code = """
-import sys
-import numpy as np
-from lumped.excitation import inputs
-from lumped.models import half_car, kernels, quarter_car
-from lumped.vehicle.description import load_vehicle
-v = load_vehicle()
-road = inputs.sine(0.01, 2.0, 0.05, 1e-3)
-runs = {"quarter": lambda: quarter_car.simulate(quarter_car.QuarterCarParams.from_vehicle(v, "nonlinear",
-                                                                                         "nonlinear"), road),
-        "half": lambda: half_car.simulate(half_car.HalfCarParams.from_vehicle(v, "nonlinear", "nonlinear"),
-                                          road, road)}
-for model in sys.argv[1:]:
-    runs[model]()
-for loop in (kernels.quarter_car_rk4, kernels.half_car_rk4):
-    llvm = loop.inspect_llvm(loop.signatures[0])
-    print(sum("call" in ln and "_stop_force" in ln for ln in llvm.splitlines()))
-"""
-    calls = _python(["-c", code, "quarter", "half"], str(tmp_path / "numba")).split()
+    # car's compiled first, the job's warm-up order, which _COLD runs)
+    calls = cold[3:]
     assert len(calls) == 2 and all(int(c) > 0 for c in calls), calls
