@@ -2,6 +2,7 @@
 generated ones, and every loader turns bad input into a DataFileError naming the file and the key."""
 
 import copy
+import functools
 import json
 import tomllib
 from importlib import resources
@@ -32,6 +33,7 @@ def _shipped_files() -> list[tuple[str, Path]]:
     return files
 
 
+@functools.cache  # checking a schema against its metaschema is most of a validation's time: once per kind
 def _validator(kind: str) -> jsonschema.protocols.Validator:
     schema = json.loads(schemas.shipped_path(kind).read_text())
     cls = jsonschema.validators.validator_for(schema)
