@@ -561,3 +561,75 @@ def test_the_bulk_message_path_writes_the_bytes_add_message_writes(chunk_size):
     assert (len(summary.chunk_indexes) > 100) == (chunk_size == 1) and summary.statistics.message_count == n
     back = [(m.channel_id, m.log_time, m.data, m.sequence) for _s, _c, m in reader.iter_messages(log_time_order=False)]
     assert back == list(zip(channels, times, datas, seqs))
+
+
+@pytest.mark.parametrize("chunk_size", [256 * 1024, 3000])
+def test_the_recorder_writes_the_file_add_message_writes(tmp_path, monkeypatch, chunk_size):
+    """The recorder lays a block's message records out in numpy, from one template row per length of the
+    timestamps (mcap_io._SampleRecords), and hands them to the writer at once (``_Writer.add_records``); the
+    file is the one written message by message, each encoded on its own (the fixed layouts field by field,
+    the /tf messages by encode_frame_transforms) and added with mcap's ``add_message``, byte for byte: the
+    same chunks (split where add_message splits them), indexes and statistics. The run crosses whole seconds
+    and every varint length of the nanoseconds."""
+    from datetime import datetime
+
+    class Clock:
+        @staticmethod
+        def now(tz=None):
+            return datetime(2026, 1, 1, tzinfo=tz)
+
+    monkeypatch.setattr(mcap_io, "datetime", Clock)
+    record = synthetic_record("baseline", duration=2.2, sample_dt=0.001)
+    bulk = mcap_io._SampleRecords.records
+
+    def one_by_one(self, values, ns, seq):
+        """The messages encoded one by one and added with add_message (returns nothing for add_records)."""
+        messages, at = [], 0
+        for layout, channel in self.fixed:
+            width = len(layout.paths)
+            for t, q, msg in zip(ns.tolist(), seq.tolist(), layout.encode(values[:, at:at + width])):
+                messages.append((q, channel, t, msg))
+            at += width
+        tf = mcap_io.encode_frame_transforms(ns, values[:, at:].reshape(len(ns), 5, 7))
+        messages += [(q, self.tf, t, m) for q, t, m in zip(seq.tolist(), ns.tolist(), tf)]
+        messages.sort(key=lambda m: m[0])  # a sample's messages in record order (the sort is stable)
+        for q, channel, t, msg in messages:
+            current["writer"].add_message(channel, t, msg, t, q)
+        return np.zeros(0, int), np.zeros(0, int), b"", np.zeros(0, int)
+
+    files, current = [], {}
+    for records in (bulk, one_by_one):
+        monkeypatch.setattr(mcap_io._SampleRecords, "records", records)
+        path = tmp_path / f"{len(files)}.mcap"
+        with mcap_io.McapRecorder(path, chunk_size=chunk_size) as rec:
+            rec.begin(record.header)
+            current["writer"] = rec._writer
+            for block in blocks(record):
+                rec.append(block)
+            rec.end(record)
+        files.append(path.read_bytes())
+    assert files[0] == files[1]
+    with open(tmp_path / "0.mcap", "rb") as f:
+        chunks = len(make_reader(f).get_summary().chunk_indexes)
+    assert chunks > 100 if chunk_size == 3000 else chunks >= len(blocks(record))  # split inside the blocks
+    assert np.array_equal(read_recording(tmp_path / "0.mcap").body_pose, record.body_pose)
+
+
+def test_a_line_from_its_wire_bytes_is_the_line_point_by_point():
+    """The scene's lines (the reference and the driven path) are parsed from their points' wire bytes; the
+    message serialises as the one whose points are set field by field, also with zeros of either sign, NaN
+    and an empty path."""
+    from foxglove_schemas_protobuf.SceneUpdate_pb2 import SceneUpdate
+
+    rng = np.random.default_rng(4)
+    for points in (rng.normal(size=(500, 2)), np.array([[0.0, -0.0], [-0.0, 0.0], [np.nan, 1.0], [1e300, -1e-300]]),
+                   np.zeros((0, 2))):
+        fast, slow = SceneUpdate(), SceneUpdate()
+        mcap_io._line(mcap_io._entity(fast, "path"), points, (0.1, 0.2, 0.3), 0.05, 0.01)
+        line = mcap_io._entity(slow, "path").lines.add(type=0, thickness=0.05, scale_invariant=False)
+        line.pose.orientation.w = 1.0
+        for x, y in points.tolist():
+            p = line.points.add()
+            p.x, p.y, p.z = x, y, 0.01
+        mcap_io._colour(line.color, (0.1, 0.2, 0.3))
+        assert fast.SerializeToString() == slow.SerializeToString()
