@@ -131,24 +131,31 @@ def _copy_tree(src: Path, dst: Path) -> None:
 KERNEL_PACKAGES = ("lumped", "fullcar_bullet")
 
 
+def _package_roots() -> list[Path]:
+    """The source folders of :data:`KERNEL_PACKAGES` in this installation."""
+    import importlib.util
+
+    roots = []
+    for package in KERNEL_PACKAGES:
+        spec = importlib.util.find_spec(package)
+        roots += [Path(r) for r in (spec.submodule_search_locations or [])] if spec else []
+    return roots
+
+
 def _kernel_subpaths() -> list[str]:
     """The folders, in ``NUMBA_CACHE_DIR``'s layout, that hold the caches of this installation's kernels
     (one per source folder of :data:`KERNEL_PACKAGES`). The machine's seed also holds those of every other
     installation and version that ran on it (121 MB in 2,549 files on the project's shared machine, which
     every worker copied and compared: 5 s of wall time and 1 CPU-s under the seed's lock); a worker needs
     only these."""
-    import importlib.util
-
     from numba.core.caching import _CacheLocator
 
     subs = []
-    for package in KERNEL_PACKAGES:
-        spec = importlib.util.find_spec(package)
-        for root in (spec.submodule_search_locations or []) if spec else []:
-            for folder in [Path(root), *sorted(p for p in Path(root).rglob("*") if p.is_dir())]:
-                if "__pycache__" not in folder.parts and any(folder.glob("*.py")):
-                    # numba names a source folder's cache folder after the folder alone
-                    subs.append(_CacheLocator.get_suitable_cache_subpath(str(folder / "x.py")))
+    for root in _package_roots():
+        for folder in [root, *sorted(p for p in root.rglob("*") if p.is_dir())]:
+            if "__pycache__" not in folder.parts and any(folder.glob("*.py")):
+                # numba names a source folder's cache folder after the folder alone
+                subs.append(_CacheLocator.get_suitable_cache_subpath(str(folder / "x.py")))
     return subs
 
 
@@ -178,29 +185,25 @@ def _copy_source_caches(dst: Path) -> None:
 
     ``dst``: the worker's numba cache folder.
     """
-    import importlib.util
-
     from numba.core.caching import _CacheLocator
 
-    for package in KERNEL_PACKAGES:
-        spec = importlib.util.find_spec(package)
-        for root in (spec.submodule_search_locations or []) if spec else []:
-            for index in Path(root).rglob("__pycache__/*.nbi"):
-                # the module's source: numba names a cache "<module>.<function>-<line>.pyXY.nbi"
-                source = index.parent.parent / f"{index.name.split('.')[0]}.py"
-                # where numba looks for that module's caches under NUMBA_CACHE_DIR
-                target = dst / _CacheLocator.get_suitable_cache_subpath(str(source))
-                if _fresh_index(target / index.name, source) or not _fresh_index(index, source):
-                    continue
-                stem = index.name.removesuffix(".nbi")
-                try:
-                    target.mkdir(parents=True, exist_ok=True)
-                    for f in [*index.parent.glob(f"{stem}.*.nbc"), index]:
-                        tmp = target / f"{f.name}.{os.getpid()}.tmp"
-                        shutil.copy2(f, tmp)
-                        os.replace(tmp, target / f.name)
-                except OSError:  # a file replaced while it was read: the worker compiles that function
-                    continue
+    for root in _package_roots():
+        for index in root.rglob("__pycache__/*.nbi"):
+            # the module's source: numba names a cache "<module>.<function>-<line>.pyXY.nbi"
+            source = index.parent.parent / f"{index.name.split('.')[0]}.py"
+            # where numba looks for that module's caches under NUMBA_CACHE_DIR
+            target = dst / _CacheLocator.get_suitable_cache_subpath(str(source))
+            if _fresh_index(target / index.name, source) or not _fresh_index(index, source):
+                continue
+            stem = index.name.removesuffix(".nbi")
+            try:
+                target.mkdir(parents=True, exist_ok=True)
+                for f in [*index.parent.glob(f"{stem}.*.nbc"), index]:
+                    tmp = target / f"{f.name}.{os.getpid()}.tmp"
+                    shutil.copy2(f, tmp)
+                    os.replace(tmp, target / f.name)
+            except OSError:  # a file replaced while it was read: the worker compiles that function
+                continue
 
 
 _WORKER_CACHE: list[Path | None] = [None]  # this worker's own numba cache folder (set by WorkerSetup)
@@ -328,17 +331,14 @@ def _warm_stamp(warm: str) -> str:
     version and the path, size and modification time of every source file of :data:`KERNEL_PACKAGES`
     (numba's own test of a cache entry's freshness)."""
     import hashlib
-    import importlib.util
 
     import numba
 
     h = hashlib.sha256(f"{numba.__version__} {warm}".encode())
-    for package in KERNEL_PACKAGES:
-        spec = importlib.util.find_spec(package)
-        for root in (spec.submodule_search_locations or []) if spec else []:
-            for f in sorted(Path(root).rglob("*.py")):
-                st = f.stat()
-                h.update(f"{f.resolve()} {st.st_size} {st.st_mtime_ns}\n".encode())
+    for root in _package_roots():
+        for f in sorted(root.rglob("*.py")):
+            st = f.stat()
+            h.update(f"{f.resolve()} {st.st_size} {st.st_mtime_ns}\n".encode())
     return h.hexdigest()[:32]
 
 
