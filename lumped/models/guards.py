@@ -43,6 +43,29 @@ def stop_penetration_limits(leg: SuspensionLeg) -> tuple[float, float]:
     return out[0], out[1]
 
 
+def travel_range(leg: SuspensionLeg) -> tuple[float, float]:
+    """(lowest, highest) plausible suspension travel [m] from the design ride height (bump positive): the
+    rebound and bump stops' contact plus :func:`stop_penetration_limits`.
+
+    ``leg``: the suspension leg whose stops set the range.
+    """
+    bump, rebound = stop_penetration_limits(leg)
+    return -(leg.rebound_stop.clearance + rebound), leg.bump_stop.clearance + bump
+
+
+def inside(leg: SuspensionLeg, lows, highs, roll_peak: float | None = None) -> bool:
+    """True when a run whose travels [m] reach at least ``lows`` and at most ``highs`` (one value per leg) and
+    whose largest |body roll| is ``roll_peak`` [rad] (None: no roll check) passes :func:`check`; the models
+    take the extremes in one compiled pass (:func:`lumped.models.kernels.half_car_extremes`) and build the
+    travel arrays for :func:`check` only when this is False, so the outcome and the message are the check's.
+
+    ``leg``: the leg whose stops set the limits; ``lows``, ``highs``: the travels' minima and maxima [m].
+    """
+    lo, hi = travel_range(leg)
+    return (all(v <= hi for v in highs) and all(v >= lo for v in lows)
+            and (roll_peak is None or roll_peak <= ROLL_LIMIT))
+
+
 def check(t: np.ndarray, travels: list[np.ndarray], leg: SuspensionLeg, model: str,
           roll: np.ndarray | None = None) -> None:
     """Raise SimulationError at the first sample of ``t`` [s] where a travel [m] (one array per leg, from
@@ -52,9 +75,7 @@ def check(t: np.ndarray, travels: list[np.ndarray], leg: SuspensionLeg, model: s
     limits; ``model``: the model's name for the error message; ``roll``: body roll angle per sample [rad], or
     None (quarter car) for no roll check.
     """
-    bump, rebound = stop_penetration_limits(leg)
-    hi = leg.bump_stop.clearance + bump
-    lo = -(leg.rebound_stop.clearance + rebound)
+    lo, hi = travel_range(leg)
     first = []
     for s in travels:
         # the extremes first: a plausible run (nearly every run) needs no index search

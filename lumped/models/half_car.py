@@ -359,7 +359,8 @@ def _linear_response(p: HalfCarParams, left: TrackInput, right: TrackInput) -> T
     Cy, Dy, y0 = _output_map(p, ss)
     U = _stack(left, right)
     rows = [14, 15, 16, 17]
-    X, (ftl, ftr, trl, trr) = integrate_linear(ss, U, left.dt, "half car", Cy[rows], Dy[rows], y0[rows])
+    X, (ftl, ftr, trl, trr) = integrate_linear(ss, U, left.dt, "half car", Cy[rows], Dy[rows], y0[rows],
+                                               stable=p.certainly_stable(left.dt))
     U0 = U[:, ::2]
     leg = p.leg
     if (max(trl.max(), trr.max()) > leg.bump_stop.clearance
@@ -370,10 +371,11 @@ def _linear_response(p: HalfCarParams, left: TrackInput, right: TrackInput) -> T
     sig = {"z_rL": U0[0], "z_rR": U0[1], "zd_rL": U0[2], "zd_rR": U0[3]}
     for i, name in enumerate(STATE):
         sig[name] = X[i]
-    sig.update(travel_L=trl, travel_R=trr, F_tyre_L=ftl, F_tyre_R=ftr, in_contact_L=np.ones_like(ftl),
-               in_contact_R=np.ones_like(ftr))
+    sig.update(travel_L=trl, travel_R=trr, F_tyre_L=ftl, F_tyre_R=ftr)
     lazy = {name: (lambda row=row: output_rows(Cy, Dy, y0, X, U0, (row,))[0])
             for row, name in enumerate(("a_s", "alpha_s", "a_u", "alpha_u", "F_susp_L", "F_susp_R"), start=8)}
+    # both tyres stayed on the road (else the RK4 kernel ran)
+    lazy.update(in_contact_L=lambda: np.ones_like(ftl), in_contact_R=lambda: np.ones_like(ftr))
     return TimeResponse(left.t, sig, UNITS, _info(p), lazy)
 
 
@@ -409,8 +411,13 @@ def _simulate_rk4(p, left, right, x0):
 
 
 def _checked(p: HalfCarParams, r: TimeResponse) -> TimeResponse:
-    """``r`` if it passed the plausibility guards (:mod:`lumped.models.guards`), else SimulationError."""
-    guards.check(r.t, [r["travel_L"], r["travel_R"]], p.leg, "half car", roll=r["phi_s"])
+    """``r`` if it passed the plausibility guards (:mod:`lumped.models.guards`), else SimulationError. The
+    travels' and the roll's extremes come from one compiled pass over the states; the travel arrays are built
+    (and the guards' own check run, for its message) only when a limit is passed."""
+    lo_l, hi_l, lo_r, hi_r, roll = kernels.half_car_extremes(p.static_travel, p.spring_half_track, r["z_s"],
+                                                             r["phi_s"], r["z_u"], r["phi_u"])
+    if not guards.inside(p.leg, (lo_l, lo_r), (hi_l, hi_r), roll):
+        guards.check(r.t, [r["travel_L"], r["travel_R"]], p.leg, "half car", roll=r["phi_s"])
     return r
 
 

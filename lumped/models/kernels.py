@@ -610,6 +610,53 @@ def half_car_batch(legs, hps, dt, zl, zld, zrr, zrrd, x0, outs, status):
 
 
 # --------------------------------------------------------------------------------------------------------
+# The plausibility guards' extremes (lumped.models.guards), in one pass over a run's states instead of the
+# travel arrays the guards would otherwise build (two temporaries of the run's length per side, for every
+# design of a landscape). No FMA contraction: each travel sample is the value of the models' ``_travel``,
+# operation for operation, so the extremes are those of the arrays.
+
+@njit(cache=True)
+def quarter_car_extremes(s0, zu, zs):  # pragma: no cover - compiled
+    """(min, max) of the quarter car's travel (zu + s0) - zs [m], as ``quarter_car._travel`` computes it
+    sample by sample; NaN samples are skipped (the guards' numpy form lets them pass too).
+
+    ``s0``: static travel [m]; ``zu``, ``zs``: wheel and body displacement from static equilibrium [m].
+    """
+    lo = np.inf
+    hi = -np.inf
+    for k in range(zu.shape[0]):
+        v = (zu[k] + s0) - zs[k]
+        lo = v if v < lo else lo
+        hi = v if v > hi else hi
+    return lo, hi
+
+
+@njit(cache=True)
+def half_car_extremes(s0, ys, zs, ps, zu, pu):  # pragma: no cover - compiled
+    """(min left, max left, min right, max right, max |roll|) of the half car's travels
+    ((zu +- ys pu) + s0) - (zs +- ys ps) [m] as ``half_car._travel`` computes them, and of the body roll
+    |ps| [rad]; NaN samples are skipped (the guards' numpy form lets them pass too).
+
+    ``s0``: static travel [m]; ``ys``: spring half-track [m]; ``zs``, ``ps``: body bounce [m] and roll [rad];
+    ``zu``, ``pu``: axle bounce [m] and roll [rad].
+    """
+    lo_l = lo_r = np.inf
+    hi_l = hi_r = roll = -np.inf
+    for k in range(zu.shape[0]):
+        a = ys * pu[k]
+        b = ys * ps[k]
+        vl = ((zu[k] + a) + s0) - (zs[k] + b)
+        vr = ((zu[k] - a) + s0) - (zs[k] - b)
+        lo_l = vl if vl < lo_l else lo_l
+        hi_l = vl if vl > hi_l else hi_l
+        lo_r = vr if vr < lo_r else lo_r
+        hi_r = vr if vr > hi_r else hi_r
+        r = abs(ps[k])
+        roll = r if r > roll else roll
+    return lo_l, hi_l, lo_r, hi_r, roll
+
+
+# --------------------------------------------------------------------------------------------------------
 # Linear fast path: RK4 applied to x' = A x + B u is a fixed linear recurrence
 #     x[k+1] = P x[k] + Q0 u[k] + Qh u[k+1/2] + Q1 u[k+1],
 # so a linear design is integrated with matrix-vector products only, giving the same numbers as the RK4

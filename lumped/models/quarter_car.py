@@ -250,7 +250,8 @@ def _linear_response(p: QuarterCarParams, road: TrackInput) -> TimeResponse | No
     ss = state_space(p)
     Cy, Dy, y0 = _output_map(p, ss)
     rows = [7, 8]
-    X, (ft, travel) = integrate_linear(ss, road.stacked, road.dt, "quarter car", Cy[rows], Dy[rows], y0[rows])
+    X, (ft, travel) = integrate_linear(ss, road.stacked, road.dt, "quarter car", Cy[rows], Dy[rows], y0[rows],
+                                       stable=p.certainly_stable(road.dt))
     U0 = road.stacked_out
     leg = p.leg
     if travel.max() > leg.bump_stop.clearance or travel.min() < -leg.rebound_stop.clearance:
@@ -258,10 +259,11 @@ def _linear_response(p: QuarterCarParams, road: TrackInput) -> TimeResponse | No
     if p.tyre_liftoff and ft.min() < 0.0:
         return None
     sig = {"z_r": U0[0], "zd_r": U0[1], "z_s": X[0], "z_u": X[1], "v_s": X[2], "v_u": X[3], "travel": travel,
-           "F_tyre": ft, "in_contact": np.ones_like(ft)}
+           "F_tyre": ft}
     lazy = {name: (lambda row=row: output_rows(Cy, Dy, y0, X, U0, (row,))[0])
             for name, row in (("a_s", 4), ("a_u", 5), ("F_susp", 6))}
     lazy["travel_velocity"] = lambda: X[3] - X[2]
+    lazy["in_contact"] = lambda: np.ones_like(ft)  # the tyre stayed on the road (else the RK4 kernel ran)
     return TimeResponse(road.t, sig, UNITS, {"model": "quarter_car", "static_travel": p.static_travel,
                                              "static_tyre_force": y0[7]}, lazy)
 
@@ -278,8 +280,12 @@ def _run_rk4(p: QuarterCarParams, road: TrackInput, x0) -> TimeResponse:
 
 
 def _checked(p: QuarterCarParams, r: TimeResponse) -> TimeResponse:
-    """``r`` if it passed the plausibility guards (:mod:`lumped.models.guards`), else SimulationError."""
-    guards.check(r.t, [r["travel"]], p.leg, "quarter car")
+    """``r`` if it passed the plausibility guards (:mod:`lumped.models.guards`), else SimulationError. The
+    travel's extremes come from one compiled pass over the states; the travel array is built (and the guards'
+    own check run, for its message) only when a limit is passed."""
+    lo, hi = kernels.quarter_car_extremes(p.static_travel, r["z_u"], r["z_s"])
+    if not guards.inside(p.leg, (lo,), (hi,)):
+        guards.check(r.t, [r["travel"]], p.leg, "quarter car")
     return r
 
 

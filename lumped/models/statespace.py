@@ -111,7 +111,7 @@ def check_dt(dt: float, limit: float, model: str) -> None:
 
 
 def integrate_linear(ss: StateSpace, U: np.ndarray, dt: float, model: str, Cy: np.ndarray, Dy: np.ndarray,
-                     y0: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
+                     y0: np.ndarray, stable: bool = False) -> tuple[np.ndarray, np.ndarray]:
     """States X (nx, n+1) on the output grid for inputs U (m, 2n+1) on the half-step grid, from the
     RK4-equivalent linear recurrence (:func:`lumped.models.kernels.rk4_matrices`), so the numbers equal those of
     the RK4 kernels to rounding; and the output rows Y = Cy X + Dy u + y0 computed alongside.
@@ -119,9 +119,12 @@ def integrate_linear(ss: StateSpace, U: np.ndarray, dt: float, model: str, Cy: n
     ``ss``: the linear model; ``U``: inputs on the half-step grid (m, 2n+1) [SI unit of each input],
     in the order of ``ss.inputs``; ``dt``: the step [s]; ``model``: the model's name for the step-size error; ``Cy``,
     ``Dy``: output matrices of the rows to compute (ny, nx) and (ny, m) [output unit per state or input unit];
-    ``y0``: constant offsets added to the rows (ny,) [unit of each output], e.g. static loads.
+    ``y0``: constant offsets added to the rows (ny,) [unit of each output], e.g. static loads; ``stable``: True
+    when the caller has proven the step stable (the models' ``certainly_stable``, a bound of the same system
+    matrix over every rate up to the leg's steepest), which skips the eigenvalues of the exact check.
     """
-    check_dt(dt, rk4_stable_dt(ss.A), model)
+    if not stable:
+        check_dt(dt, rk4_stable_dt(ss.A), model)
     P, Q0, Qh, Q1 = kernels.rk4_matrices(ss.A, ss.B, dt)
     nx, m = ss.B.shape
     n = (U.shape[1] - 1) // 2
