@@ -743,3 +743,61 @@ def linear_states_kernel(nx: int, m: int, ny: int):
 
         _LINEAR_KERNELS[key] = recurrence
     return _LINEAR_KERNELS[key]
+
+
+@njit(cache=True)
+def quarter_car_linear(PT, QT, CyT, DyT, y0, U, X, Y):  # pragma: no cover - compiled
+    """:func:`linear_states_kernel` of the quarter car (4 states, 2 inputs, 2 output rows), the same arguments
+    and the same numbers bit for bit (every element summed in the same order), with the matrices' entries and
+    the states in scalars: the general form keeps its states in arrays, which the loop stores to and loads
+    back at every step, and the quarter car's short recurrence is bound by that chain (measured 0.67 of its
+    time for a 40 s run). The half car's recurrence, bound by its arithmetic, gained nothing in this form.
+    ``tests/test_landscape_batch.py`` compares the two.
+
+    ``PT``: P^T (4, 4); ``QT``: [Q0 | Qh | Q1]^T (6, 4); ``CyT``, ``DyT``: the output rows' matrices transposed
+    (4, 2) and (2, 2) [output unit per state or input unit]; ``y0``: their offsets (2,) [output unit]; ``U``:
+    inputs (z_r [m], zd_r [m/s]) on the half-step grid (2, 2n+1); ``X``: receives the states (4, n+1); ``Y``:
+    receives the output rows (2, n+1). Returns the first non-finite step or -1.
+    """
+    n = (U.shape[1] - 1) // 2
+    p00, p01, p02, p03 = PT[0, 0], PT[0, 1], PT[0, 2], PT[0, 3]
+    p10, p11, p12, p13 = PT[1, 0], PT[1, 1], PT[1, 2], PT[1, 3]
+    p20, p21, p22, p23 = PT[2, 0], PT[2, 1], PT[2, 2], PT[2, 3]
+    p30, p31, p32, p33 = PT[3, 0], PT[3, 1], PT[3, 2], PT[3, 3]
+    q00, q01, q02, q03 = QT[0, 0], QT[0, 1], QT[0, 2], QT[0, 3]  # Q0, input 0
+    q10, q11, q12, q13 = QT[1, 0], QT[1, 1], QT[1, 2], QT[1, 3]  # Q0, input 1
+    q20, q21, q22, q23 = QT[2, 0], QT[2, 1], QT[2, 2], QT[2, 3]  # Qh, input 0
+    q30, q31, q32, q33 = QT[3, 0], QT[3, 1], QT[3, 2], QT[3, 3]  # Qh, input 1
+    q40, q41, q42, q43 = QT[4, 0], QT[4, 1], QT[4, 2], QT[4, 3]  # Q1, input 0
+    q50, q51, q52, q53 = QT[5, 0], QT[5, 1], QT[5, 2], QT[5, 3]  # Q1, input 1
+    c00, c01, c10, c11 = CyT[0, 0], CyT[0, 1], CyT[1, 0], CyT[1, 1]
+    c20, c21, c30, c31 = CyT[2, 0], CyT[2, 1], CyT[3, 0], CyT[3, 1]
+    d00, d01, d10, d11 = DyT[0, 0], DyT[0, 1], DyT[1, 0], DyT[1, 1]
+    o0, o1 = y0[0], y0[1]
+    x0 = x1 = x2 = x3 = 0.0
+    for k in range(n + 1):
+        j = 2 * k
+        X[0, k] = x0
+        X[1, k] = x1
+        X[2, k] = x2
+        X[3, k] = x3
+        u0, u1 = U[0, j], U[1, j]
+        # left to right, as the general form sums: the states' columns, then the inputs'
+        Y[0, k] = o0 + c00 * x0 + c10 * x1 + c20 * x2 + c30 * x3 + d00 * u0 + d10 * u1
+        Y[1, k] = o1 + c01 * x0 + c11 * x1 + c21 * x2 + c31 * x3 + d01 * u0 + d11 * u1
+        if k == n:
+            break
+        b0, b1 = U[0, j + 1], U[1, j + 1]
+        e0, e1 = U[0, j + 2], U[1, j + 2]
+        n0 = (0.0 + p00 * x0 + p10 * x1 + p20 * x2 + p30 * x3 + ((q00 * u0 + q20 * b0) + q40 * e0)
+              + ((q10 * u1 + q30 * b1) + q50 * e1))
+        n1 = (0.0 + p01 * x0 + p11 * x1 + p21 * x2 + p31 * x3 + ((q01 * u0 + q21 * b0) + q41 * e0)
+              + ((q11 * u1 + q31 * b1) + q51 * e1))
+        n2 = (0.0 + p02 * x0 + p12 * x1 + p22 * x2 + p32 * x3 + ((q02 * u0 + q22 * b0) + q42 * e0)
+              + ((q12 * u1 + q32 * b1) + q52 * e1))
+        n3 = (0.0 + p03 * x0 + p13 * x1 + p23 * x2 + p33 * x3 + ((q03 * u0 + q23 * b0) + q43 * e0)
+              + ((q13 * u1 + q33 * b1) + q53 * e1))
+        if not math.isfinite(n0):
+            return k + 1
+        x0, x1, x2, x3 = n0, n1, n2, n3
+    return -1

@@ -134,7 +134,10 @@ def integrate_linear(ss: StateSpace, U: np.ndarray, dt: float, model: str, Cy: n
     # each flavour would be a signature of its own to compile
     U = np.ascontiguousarray(U).view()
     U.flags.writeable = False
-    bad = kernels.linear_states_kernel(nx, m, Cy.shape[0])(
+    # the quarter car's own form (the same bits, faster; see kernels.quarter_car_linear)
+    kernel = kernels.quarter_car_linear if (nx, m, Cy.shape[0]) == (4, 2, 2) else \
+        kernels.linear_states_kernel(nx, m, Cy.shape[0])
+    bad = kernel(
         np.ascontiguousarray(P.T), np.ascontiguousarray(np.hstack([Q0, Qh, Q1]).T), np.ascontiguousarray(Cy.T),
         np.ascontiguousarray(Dy.T), np.ascontiguousarray(y0, dtype=float), U, X, Y)
     if bad >= 0:
