@@ -15,13 +15,30 @@ Then, per case, the CPU time of scoring a landscape's designs (four batches of 3
 one by one (``Objective.__call__``, as before issue 19) and in batches (``Objective.evaluate_batch``, what the
 landscapes do now), in turns in the same process, with a check that both give the same bits.
 
+With ``--job [--against REV] [--rounds N]`` it measures instead what ``suspopt run`` spends on the six cases:
+each case as the job runs it (its 40 x 40 landscape as the global stage, then the local searches; hc_roll given
+hc_nonlinear's result), CPU-s per case after a warm-up pass, in a process of its own per round; with
+``--against`` the same in turns with the code of the git revision REV (exported to a temporary folder, its
+kernels compiled there in a first round), with the ratio of the medians, the load average, and whether both
+give the same bits (a fingerprint of every landscape value and term, every evaluation, run and iteration of the
+searches and every array of the start and optimum responses).
+
 Run:  python benchmarks/cases_speed.py
+      python benchmarks/cases_speed.py --job --against main --rounds 3
 """
 
 from __future__ import annotations
 
+import hashlib
+import json
 import os
+import statistics
+import subprocess
+import sys
+import tarfile
+import tempfile
 import time
+from pathlib import Path
 
 import numba
 import numpy as np
@@ -99,5 +116,103 @@ def objective_in_batches(results, rounds: int = 3):
     print(f"load average {' '.join(f'{v:.2f}' for v in os.getloadavg())}")
 
 
+def _digest(*parts) -> str:
+    h = hashlib.sha1()
+    for p in parts:
+        h.update(np.ascontiguousarray(p).tobytes() if isinstance(p, np.ndarray) else repr(p).encode())
+    return h.hexdigest()
+
+
+def _strip(d):
+    """``d`` without its wall times (the only part of a case's result that differs between runs)."""
+    if isinstance(d, dict):
+        return {k: _strip(v) for k, v in d.items() if "wall_time" not in k and k != "timings_s"}
+    if isinstance(d, (list, tuple)):
+        return [_strip(v) for v in d]
+    return d
+
+
+def job_cases() -> dict:
+    """The six cases as ``suspopt run`` runs them, twice (the first pass loads or compiles the kernels): the
+    second pass's CPU-s per case, and a fingerprint of each case's results."""
+    from lumped.vehicle.description import load_vehicle
+
+    vehicle = load_vehicle()
+    names = cases.paper_cases()
+    for timed in (False, True):
+        results, cpu, prints = {}, {}, {}
+        for name in names:
+            case = cases.load_case(name)
+            c0 = time.process_time()
+            r = cases.run_case(case, vehicle=vehicle, previous=results.get(case.previous), landscape_n=40)
+            cpu[name] = time.process_time() - c0
+            results[name] = r
+            if timed:
+                land, o = r.landscape, r.optimisation
+                responses = [(k, resp[k]) for resp in (r.start_response, r.optimum_response)
+                             for k in sorted(resp.names)]
+                prints[name] = _digest(land.value, *(land.terms[k] for k in sorted(land.terms)),
+                                       [(tuple(map(float, e.x)), e.value, e.terms) for e in o.evaluations],
+                                       _strip(r.to_dict()), *(a for _, a in responses), [k for k, _ in responses])
+    return {"cpu": cpu, "fingerprint": prints, "load": os.getloadavg()}
+
+
+def _child(tree: Path) -> dict:
+    env = {**os.environ, "PYTHONPATH": str(tree)}
+    out = subprocess.run([sys.executable, __file__, "--child"], env=env, cwd=tree, check=True, capture_output=True,
+                         text=True).stdout
+    return json.loads(out.strip().splitlines()[-1])
+
+
+def _export(rev: str, root: Path, into: Path) -> Path:
+    """The tree of git revision ``rev`` of the repository at ``root``, written into the folder ``into``."""
+    archive = subprocess.run(["git", "-C", str(root), "archive", "--format=tar", rev], check=True,
+                             capture_output=True).stdout
+    with tempfile.TemporaryFile() as f:
+        f.write(archive)
+        f.seek(0)
+        with tarfile.open(fileobj=f) as tar:
+            tar.extractall(into, filter="data")
+    return into
+
+
+def job_comparison(against: str | None, rounds: int) -> None:
+    """Print the six cases' CPU-s per round, this tree and (in turns) the revision ``against``, and whether their
+    results are the same bits.
+
+    ``against``: a git revision or None; ``rounds``: processes per tree.
+    """
+    root = Path(__file__).resolve().parents[1]
+    with tempfile.TemporaryDirectory() as tmp:
+        trees = {"this tree": root}
+        if against:
+            trees[against] = _export(against, root, Path(tmp))
+            _child(trees[against])  # its kernels compiled into the exported tree's caches, not timed
+        runs: dict[str, list] = {k: [] for k in trees}
+        for i in range(rounds):
+            for label, tree in trees.items():
+                runs[label].append(_child(tree))
+                r = runs[label][-1]
+                print(f"round {i + 1} {label:>12s}: {sum(r['cpu'].values()):6.2f} CPU-s  "
+                      f"({' '.join(f'{v:.2f}' for v in r['cpu'].values())})  load average "
+                      f"{' '.join(f'{v:.2f}' for v in r['load'])}", flush=True)
+    names = list(runs["this tree"][0]["cpu"])
+    print(f"{'case':22s} " + " ".join(f"{k + ' CPU-s':>18s}" for k in trees) + ("   ratio" if against else ""))
+    med = {k: {n: statistics.median(r["cpu"][n] for r in v) for n in names} for k, v in runs.items()}
+    for n in names + ["all six"]:
+        vals = [sum(m.values()) if n == "all six" else m[n] for m in med.values()]
+        print(f"{n:22s} " + " ".join(f"{v:18.2f}" for v in vals) + (f"   {vals[0] / vals[1]:.2f}" if against else ""))
+    if against:
+        same = all(r["fingerprint"] == runs[against][0]["fingerprint"] for v in runs.values() for r in v)
+        print(f"(medians of {rounds} rounds; the same bits as {against}: {same})")
+
+
 if __name__ == "__main__":
-    main()
+    if "--child" in sys.argv:
+        print(json.dumps(job_cases()))
+    elif "--job" in sys.argv:
+        args = sys.argv[1:]
+        rev = args[args.index("--against") + 1] if "--against" in args else None
+        job_comparison(rev, int(args[args.index("--rounds") + 1]) if "--rounds" in args else 2)
+    else:
+        main()

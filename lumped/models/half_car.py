@@ -215,21 +215,52 @@ def _matrices(p: HalfCarParams, k: float, c: float):
     """A, B of the linearised half car with spring rate k [N/m] and damper rate c [N s/m] per side.
 
     With generalised coordinates q = (z_s, phi_s, z_u, phi_u), each element acts along a row vector G
-    (its compression is G q) and contributes -G^T F to the generalised forces."""
-    ys, yd, yt = p.spring_half_track, p.damper_half_track, p.tyre_half_track
-    gsL, gsR = np.array([-1.0, -ys, 1.0, ys]), np.array([-1.0, ys, 1.0, -ys])
-    gdL, gdR = np.array([-1.0, -yd, 1.0, yd]), np.array([-1.0, yd, 1.0, -yd])
-    gtL, gtR = np.array([0.0, 0.0, -1.0, -yt]), np.array([0.0, 0.0, -1.0, yt])  # tyre: z_r + G q
-    dg = gsL - gsR
-    K = (k * (np.outer(gsL, gsL) + np.outer(gsR, gsR)) + p.arb_rate * np.outer(dg, dg)
-         + p.tyre_stiffness * (np.outer(gtL, gtL) + np.outer(gtR, gtR)))
-    C = c * (np.outer(gdL, gdL) + np.outer(gdR, gdR)) + p.tyre_damping * (np.outer(gtL, gtL) + np.outer(gtR, gtR))
-    Minv = np.diag(1.0 / np.array([p.sprung_mass, p.roll_inertia, p.axle_mass, p.axle_roll_inertia]))
-    A = np.block([[np.zeros((4, 4)), np.eye(4)], [-Minv @ K, -Minv @ C]])
-    Bq = -Minv @ np.column_stack([p.tyre_stiffness * gtL, p.tyre_stiffness * gtR,
-                                  p.tyre_damping * gtL, p.tyre_damping * gtR])
-    B = np.vstack([np.zeros((4, 4)), Bq])
+    (its compression is G q) and contributes -G^T F to the generalised forces. What does not depend on the
+    two rates is built once per set of the model's other parameters (:func:`_fixed_parts`), and A takes the
+    same operations in the same order as built whole."""
+    ss, sd, arb, tk, tc, minv, B = _fixed_parts(p)
+    K = k * ss + arb + tk
+    C = c * sd + tc
+    A = np.zeros((8, 8))
+    A[:4, 4:] = np.eye(4)
+    A[4:, :4] = -minv @ K
+    A[4:, 4:] = -minv @ C
     return A, B
+
+
+_FIXED_PARTS: dict[tuple, tuple] = {}  # _fixed_parts: per set of the model's parameters other than the two rates
+
+
+def _fixed_parts(p: HalfCarParams):
+    """The parts of :func:`_matrices` that the spring and damper rates do not change, kept per set of the
+    other parameters (a landscape's designs share them): the spring seats' and dampers' geometric stiffness
+    sums, the anti-roll bar's and the tyres' stiffness and damping matrices, M^-1 and B.
+
+    ``p``: the half-car parameters (masses [kg], inertias [kg m^2], half-tracks [m], tyre and anti-roll-bar
+    rates [N/m, N s/m]).
+    """
+    key = (p.sprung_mass, p.roll_inertia, p.axle_mass, p.axle_roll_inertia, p.tyre_stiffness, p.tyre_damping,
+           p.spring_half_track, p.damper_half_track, p.tyre_half_track, p.arb_rate)
+    parts = _FIXED_PARTS.get(key)
+    if parts is None:
+        ys, yd, yt = p.spring_half_track, p.damper_half_track, p.tyre_half_track
+        gsL, gsR = np.array([-1.0, -ys, 1.0, ys]), np.array([-1.0, ys, 1.0, -ys])
+        gdL, gdR = np.array([-1.0, -yd, 1.0, yd]), np.array([-1.0, yd, 1.0, -yd])
+        gtL, gtR = np.array([0.0, 0.0, -1.0, -yt]), np.array([0.0, 0.0, -1.0, yt])  # tyre: z_r + G q
+        dg = gsL - gsR
+        tyres = np.outer(gtL, gtL) + np.outer(gtR, gtR)
+        minv = np.diag(1.0 / np.array([p.sprung_mass, p.roll_inertia, p.axle_mass, p.axle_roll_inertia]))
+        Bq = -minv @ np.column_stack([p.tyre_stiffness * gtL, p.tyre_stiffness * gtR,
+                                      p.tyre_damping * gtL, p.tyre_damping * gtR])
+        B = np.vstack([np.zeros((4, 4)), Bq])
+        parts = (np.outer(gsL, gsL) + np.outer(gsR, gsR), np.outer(gdL, gdL) + np.outer(gdR, gdR),
+                 p.arb_rate * np.outer(dg, dg), p.tyre_stiffness * tyres, p.tyre_damping * tyres, minv, B)
+        for a in parts:
+            a.flags.writeable = False
+        if len(_FIXED_PARTS) >= 64:
+            _FIXED_PARTS.clear()
+        _FIXED_PARTS[key] = parts
+    return parts
 
 
 def state_space(p: HalfCarParams) -> StateSpace:
