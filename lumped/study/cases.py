@@ -400,20 +400,25 @@ class Problem:
         """Response of design vector ``x`` of ``design`` (default: this case's)."""
         return self.simulate_params(self.params(x, design))
 
-    def simulate_batch(self, xs) -> list:
+    def simulate_batch(self, xs, buffer: dict | None = None) -> list:
         """Responses of the design vectors ``xs`` in one batch (nonlinear ones in parallel); a failed design
         gives its :class:`SimulationError` in its place.
 
-        ``xs``: design vectors of the case's design (values of its scale factors [-]).
+        ``xs``: design vectors of the case's design (values of its scale factors [-]); ``buffer``: a dict kept
+        between batches whose RK4 output array is reused (the responses are then valid until the next batch
+        with it; :func:`lumped.models.batch.simulate_designs`), or None.
         """
-        return self.simulate_designs([self.params(x) for x in xs])
+        return self.simulate_designs([self.params(x) for x in xs], buffer)
 
-    def simulate_designs(self, designs) -> list:
+    def simulate_designs(self, designs, buffer: dict | None = None) -> list:
         """Responses of the model parameters ``designs`` on the case's road, nonlinear ones in parallel (a
-        :class:`SimulationError` in place of a failed run)."""
+        :class:`SimulationError` in place of a failed run).
+
+        ``designs``: the model parameters; ``buffer``: as for :meth:`simulate_batch`.
+        """
         if self.case.model == "quarter":
-            return quarter_car.simulate_batch(designs, *self.inputs)
-        return half_car.simulate_batch(designs, *self.inputs)
+            return quarter_car.simulate_batch(designs, *self.inputs, buffer=buffer)
+        return half_car.simulate_batch(designs, *self.inputs, buffer=buffer)
 
 
 
@@ -536,7 +541,13 @@ def evaluate_designs(problem: Problem, objective: Objective, ctx: ObjectiveConte
     its context (normalisation, reference); ``xs``: the design vectors (scale factors [-]).
     """
     xs = list(xs)
-    simulate = simulate or problem.simulate_batch
+    if simulate is None:
+        # one output array for the RK4 runs of every batch (a batch's responses are scored before the next
+        # batch overwrites it): a fresh one per batch (80 MB for 32 half cars of 20 s) costs its page faults
+        buffer: dict = {}
+
+        def simulate(batch):
+            return problem.simulate_batch(batch, buffer)
     out: list = []
     # batches of a few dozen designs: parallel inside a batch, memory bounded (a 40 x 40 half-car grid
     # of 20 s runs would need 4 GB at once); the batch's objectives together, bit for bit one by one's
