@@ -153,7 +153,10 @@ def output_rows(Cy: np.ndarray, Dy: np.ndarray, y0: np.ndarray, X: np.ndarray, U
     output times (m, n) [SI unit of each input]; ``rows``: indices of the rows of Y to compute.
     """
     rows = list(rows)
-    return Cy[rows] @ X + Dy[rows] @ U0 + y0[rows, None]
+    Y = Cy[rows] @ X
+    Y += Dy[rows] @ U0  # in place: the same operations as Cy X + Dy U0 + y0, one temporary fewer
+    Y += y0[rows, None]
+    return Y
 
 
 @lru_cache(maxsize=64)
