@@ -218,9 +218,9 @@ def _matrices(p: HalfCarParams, k: float, c: float):
     (its compression is G q) and contributes -G^T F to the generalised forces. What does not depend on the
     two rates is built once per set of the model's other parameters (:func:`_fixed_parts`), and A takes the
     same operations in the same order as built whole."""
-    ss, sd, arb, tk, tc, minv, B = _fixed_parts(p)
-    K = k * ss + arb + tk
-    C = c * sd + tc
+    springs, dampers, arb, tyre_k, tyre_c, minv, B = _fixed_parts(p)
+    K = k * springs + arb + tyre_k  # as k (gsL gsL^T + gsR gsR^T) + k_arb dg dg^T + k_t (...) built whole
+    C = c * dampers + tyre_c
     A = np.zeros((8, 8))
     A[:4, 4:] = np.eye(4)
     A[4:, :4] = -minv @ K
