@@ -9,8 +9,14 @@ histories and the chirp) is computed once and timed on its own, as it does not d
 The verification and cross-fidelity figures need full-car runs: ``--job DIR`` takes them from an earlier
 ``suspopt run --out DIR`` (its MCAP recordings and summary.json).
 
+``--engine`` (with ``--data``) runs the six figure tasks on the job's engine, two Dask workers warmed up as
+the job's are, one task at a time as the job sends them while the cases run, and prints what the job's
+workers pay: each task's CPU time as the job's timeline reports it (``figures_task`` itself), the workers'
+whole CPU time over it (also unpickling the payload and Dask's own threads), and this process's CPU time
+to send it.
+
 Run:  python benchmarks/figures_speed.py [--job DIR] [--against REF] [--repeat N] [--cases A,B] [--keep DIR]
-                                         [--data FILE] [--worker]
+                                         [--data FILE] [--worker] [--engine]
 """
 
 from __future__ import annotations
@@ -156,6 +162,52 @@ def worker_tasks(data_file: Path, out: Path) -> None:
     print(f"  all: {time.process_time() - t0:.2f} CPU-s; load average {os.getloadavg()[0]:.2f}")
 
 
+def engine_tasks(data_file: Path, out: Path, repeat: int) -> None:
+    """Run :func:`pipeline.case_job.figures_task` on every case of the pickle ``data_file`` on the job's
+    engine (two local Dask workers with the job's warm-up), one task at a time, ``repeat`` rounds, writing
+    into ``out``; print each task's CPU time in its worker (as the job's timeline has it), the workers' CPU
+    time over the task (psutil: the task, unpickling its payload and Dask's threads), and this process's CPU
+    time to send the task and take its result."""
+    import cloudpickle  # noqa: F401  (the pickle's lambdas)
+    import psutil
+
+    from pipeline.case_job import figures_payload, figures_task
+    from pipeline.engine import Engine
+
+    data = pickle.loads(data_file.read_bytes())
+    engine = Engine(workers=2, warm="pipeline.series:warm")
+    try:
+        t = time.perf_counter()
+        engine.start()
+        procs = [psutil.Process(p) for p in engine.worker_pids()]
+        print(f"  engine start (2 workers, warm-up): {time.perf_counter() - t:.1f} s wall", flush=True)
+
+        def workers_cpu() -> float:
+            return sum(sum(p.cpu_times()[:2]) for p in procs)
+
+        seen: set[int] = set()
+        for rnd in range(repeat):
+            own = whole = sent = 0.0
+            for k, (res, *_) in enumerate(data):
+                w0, m0 = workers_cpu(), time.process_time()
+                payload = figures_payload(res, out / f"{rnd}" / res.case.name, None, ("png",))
+                batch = engine.submit(figures_task, [payload], priority=-1)
+                [done] = batch.gather()
+                m1, w1 = time.process_time(), workers_cpu()
+                timing = batch.timings[0]
+                first = "  (the worker's first)" if timing.pid not in seen else ""
+                seen.add(timing.pid)
+                own, whole, sent = own + timing.cpu, whole + w1 - w0, sent + m1 - m0
+                print(f"  task {k + 1} {res.case.name:22s} {timing.cpu:5.2f} CPU-s in the task, {w1 - w0:5.2f} in "
+                      f"the workers, {m1 - m0:4.2f} here, {timing.duration:5.2f} s wall, worker {timing.pid}, "
+                      f"{len(done['files'])} files{first}", flush=True)
+            load = os.getloadavg()
+            print(f"  round {rnd + 1}: the six tasks {own:.2f} CPU-s in the tasks, {whole:.2f} in the workers, "
+                  f"{sent:.2f} here; load average {load[0]:.2f} {load[1]:.2f}", flush=True)
+    finally:
+        engine.close()
+
+
 def timed(draw, plots, out: Path) -> tuple[float, int]:
     """CPU time [s] of ``draw`` with the module ``plots`` into ``out``, and the bytes written. The figure is
     built and written under the module's ``_gc_paused`` where it has one, as its ``case_figures`` and
@@ -179,7 +231,16 @@ def main():
                                               "optimisation), else written")
     ap.add_argument("--worker", action="store_true", help="with --data FILE (written earlier): the case figure "
                                                           "tasks as a fresh engine worker runs them, and stop")
+    ap.add_argument("--engine", action="store_true", help="with --data FILE (written earlier): the case figure "
+                                                          "tasks on the job's two workers, one at a time, "
+                                                          "--repeat rounds, and stop")
     args = ap.parse_args()
+    if args.engine:
+        if args.data is None or not args.data.exists():
+            ap.error("--engine needs --data FILE written by an earlier run")
+        with tempfile.TemporaryDirectory() as tmp:
+            engine_tasks(args.data, args.keep or Path(tmp), args.repeat)
+        return
     if args.worker:
         if args.data is None or not args.data.exists():
             ap.error("--worker needs --data FILE written by an earlier run")

@@ -36,7 +36,7 @@ import numpy as np
 from matplotlib import font_manager, ft2font
 from matplotlib.backends.backend_agg import FigureCanvasAgg, RendererAgg
 from matplotlib.collections import LineCollection
-from matplotlib.colors import BoundaryNorm, to_rgba
+from matplotlib.colors import BoundaryNorm
 from matplotlib.figure import Figure
 from matplotlib.lines import Line2D
 from matplotlib.ticker import FixedLocator, FuncFormatter, MaxNLocator, NullFormatter, NullLocator
@@ -695,7 +695,14 @@ def _ticks_once(fig: Figure):
     return restore
 
 
-_PNG_LEVEL = 3  # zlib level: level 1 would be 0.9x the time at 2-4 % more bytes
+try:  # ISA-L's deflate: 6-7x zlib's speed at level 3 for the same bytes on these figures
+    from isal.isal_zlib import compress as _deflate
+
+    _PNG_LEVEL = 1  # ISA-L's level 1 (0-3): level 3 is 10x the time for 1 % fewer bytes
+except ImportError:  # without it, zlib (the same format, any PNG reader reads both)
+    from zlib import compress as _deflate
+
+    _PNG_LEVEL = 3  # zlib's level 1 would be 0.9x the time at 2-4 % more bytes
 
 
 def _png_chunk(kind: bytes, data: bytes) -> bytes:
@@ -703,21 +710,23 @@ def _png_chunk(kind: bytes, data: bytes) -> bytes:
 
 
 def _write_png(fig: Figure, canvas: FigureCanvasAgg, path) -> None:
-    """Draw ``fig`` on its Agg ``canvas`` and write it to ``path`` as PNG (RGB when the figure is opaque).
+    """Draw ``fig`` on its Agg ``canvas`` and write it to ``path`` as an RGBA PNG, as matplotlib's own
+    writer does.
 
-    Every row gets the PNG 'Up' filter (the difference to the row above: plots are mostly rows that
-    repeat) and the rows go to zlib at level 3. Pillow's encoder tries the five filters on every row and
-    keeps the best; that search was half its time, for files 1-3 % smaller than these. 0.4-0.5x of
-    Pillow's encoding time; any PNG reader reads them (the tests read them with Pillow).
+    Every row of the canvas' RGBA buffer gets the PNG 'Up' filter (the difference to the row above: plots
+    are mostly rows that repeat; an opaque figure's alpha bytes become zeros, which cost almost nothing
+    compressed) and the rows go to ISA-L's deflate (:mod:`isal`, zlib where it is missing). Pillow's
+    encoder tries the five filters on every row and keeps the best, half its time; taking the RGB bytes
+    out of the RGBA buffer row by row for an RGB file took longer than this whole encoding. 0.1-0.2x of
+    Pillow's encoding time, files within a few per cent of its size; any PNG reader reads them (the tests
+    read them with Pillow).
 
     ``fig``: the figure; ``canvas``: its Agg canvas; ``path``: the file to write.
     """
     canvas.draw()
     w, h = canvas.get_width_height(physical=True)
-    rgba = np.asarray(canvas.buffer_rgba())
-    opaque = to_rgba(fig.get_facecolor())[3] == 1.0
-    rows = (rgba[..., :3] if opaque else rgba).reshape(h, -1)
-    filtered = np.empty((h, rows.shape[1] + 1), dtype=np.uint8)
+    rows = np.asarray(canvas.buffer_rgba()).reshape(h, 4 * w)  # the buffer itself, no copy
+    filtered = np.empty((h, 4 * w + 1), dtype=np.uint8)
     filtered[:, 0] = 2  # filter type Up; the first row's 'above' is zeros
     filtered[0, 1:] = rows[0]
     np.subtract(rows[1:], rows[:-1], out=filtered[1:, 1:])  # modulo 256, as the filter defines
@@ -725,10 +734,10 @@ def _write_png(fig: Figure, canvas: FigureCanvasAgg, path) -> None:
     software = f"Matplotlib version{matplotlib.__version__}, https://matplotlib.org/".encode("latin-1")
     with open(path, "wb") as fh:
         fh.write(b"\x89PNG\r\n\x1a\n")
-        fh.write(_png_chunk(b"IHDR", struct.pack(">IIBBBBB", w, h, 8, 2 if opaque else 6, 0, 0, 0)))
+        fh.write(_png_chunk(b"IHDR", struct.pack(">IIBBBBB", w, h, 8, 6, 0, 0, 0)))
         fh.write(_png_chunk(b"tEXt", b"Software\0" + software))
         fh.write(_png_chunk(b"pHYs", struct.pack(">IIB", ppm, ppm, 1)))
-        fh.write(_png_chunk(b"IDAT", zlib.compress(filtered, _PNG_LEVEL)))
+        fh.write(_png_chunk(b"IDAT", _deflate(filtered, _PNG_LEVEL)))
         fh.write(_png_chunk(b"IEND", b""))
 
 

@@ -368,10 +368,10 @@ def test_figure_shortcuts_draw_the_same_pixels_and_leave_matplotlib_as_it_was(qc
         (path,) = plots._save(fig, tmp_path / f"plain_{kind}", ("png",))
         plain = np.asarray(Image.open(path).convert("RGB"))
         assert np.array_equal(np.asarray(Image.open(fast[kind]).convert("RGB")), plain), kind
-        # the PNG is the canvas (RGB of an opaque figure, 150 dpi)
+        # the PNG is the canvas (its RGBA bytes, as matplotlib writes them; 150 dpi)
         with Image.open(path) as img:
-            assert img.mode == "RGB" and round(img.info["dpi"][0]) == plots.DPI
-        assert np.array_equal(plain, np.asarray(fig.canvas.buffer_rgba())[..., :3])
+            assert img.mode == "RGBA" and round(img.info["dpi"][0]) == plots.DPI
+            assert np.array_equal(np.asarray(img), np.asarray(fig.canvas.buffer_rgba()))
 
 
 def test_png_of_a_transparent_figure_keeps_its_alpha(tmp_path):
