@@ -22,6 +22,8 @@ from __future__ import annotations
 
 import functools
 import gc
+import hashlib
+import inspect
 import io
 import math
 import struct
@@ -34,10 +36,11 @@ from pathlib import Path
 import matplotlib
 import numpy as np
 from matplotlib import font_manager, ft2font
-from matplotlib.backends.backend_agg import FigureCanvasAgg, RendererAgg
+from matplotlib.backends.backend_agg import FigureCanvasAgg, RendererAgg, get_hinting_flag
 from matplotlib.collections import LineCollection
 from matplotlib.colors import BoundaryNorm
 from matplotlib.figure import Figure
+from matplotlib.ft2font import RenderMode
 from matplotlib.lines import Line2D
 from matplotlib.ticker import FixedLocator, FuncFormatter, MaxNLocator, NullFormatter, NullLocator
 
@@ -544,6 +547,21 @@ def _gc_paused():
         gc.enable()
 
 
+def _source_digest(fn) -> str | None:
+    """A digest of the source of the function ``fn`` (None: no source, or no function)."""
+    try:
+        return hashlib.sha256(inspect.getsource(fn).encode()).hexdigest()[:16]
+    except (OSError, TypeError):
+        return None
+
+
+# the digest of matplotlib 3.11's RendererAgg._draw_text_glyphs_and_boxes, which _Renderer's follows: with
+# any other version of it, matplotlib's own is used
+_GLYPH_LOOP = "ccc4749c98095394"
+_GLYPHS: dict = {}  # (font, size, dpi, glyph, transform, position in the pixel, flags, mode) -> its bitmap
+_GLYPHS_KEPT = 100_000  # bitmaps kept (a few hundred bytes each); the case figures of a job draw about 8,000
+
+
 class _Renderer(RendererAgg):
     """matplotlib's Agg renderer, which also answers a font's line metrics (ascent, descent and line gap
     [px] from its OS/2 or hhea table) once per font and size instead of for every text extent: matplotlib
@@ -573,6 +591,65 @@ class _Renderer(RendererAgg):
                 break
             self._line_metrics[prop.copy()] = known  # a copy: FontProperties is mutable
         return known
+
+    if _source_digest(getattr(RendererAgg, "_draw_text_glyphs_and_boxes", None)) == _GLYPH_LOOP:
+        def _draw_text_glyphs_and_boxes(self, gc, x, y, angle, glyphs, boxes):
+            """Draw the glyphs of a text as matplotlib 3.11's renderer does, each rendered by FreeType once
+            per process for each font, size, glyph, transform and position within its pixel
+            (:data:`_GLYPHS`), then the boxes (mathtext rules) by matplotlib's own code.
+
+            FreeType renders a glyph at the text's position given in 1/64 px; moved by whole pixels the
+            outline, and so the bitmap, moves by whole pixels, and the bitmap is the same. Two thirds of
+            the glyphs the case figures draw are such repeats (digits, letters of the labels); each
+            FreeType render loads and hints the glyph anew. Each font is left with the size and
+            transform matplotlib's loop leaves it with. ``tests/test_inspection.py`` compares the pixels
+            with matplotlib's own drawing.
+
+            ``gc``: the graphics context; ``x``, ``y``: the text's position [px] (y downwards); ``angle``:
+            its angle [deg]; ``glyphs``: (font, size [pt], glyph index, slant, extend, dx, dy [px]) each;
+            ``boxes``: (dx, dy, width, height) [px] each.
+            """
+            cos = math.cos(math.radians(angle))
+            sin = math.sin(math.radians(angle))
+            load_flags = get_hinting_flag()
+            mode = RenderMode.NORMAL if gc.get_antialiased() else RenderMode.MONO
+            height, dpi, draw, cache = self.height, self.dpi, self._renderer.draw_text_image, _GLYPHS
+            if len(cache) > _GLYPHS_KEPT:
+                cache.clear()
+            matrices: dict = {}
+            applied: dict = {}  # font -> (size, matrix, position) set on it here
+            wanted: dict = {}  # font -> the same, as matplotlib's loop would leave it
+            for font, size, glyph_index, slant, extend, dx, dy in glyphs:  # dy is upwards
+                known = matrices.get((slant, extend))
+                if known is None:
+                    m = (0x10000 * np.array([[cos, -sin], [sin, cos]])
+                         @ [[extend, extend * slant], [0, 1]]).round().astype(int)
+                    known = matrices[(slant, extend)] = (m, tuple(m.ravel().tolist()))
+                matrix, matrix_key = known
+                # FreeType's y is upwards
+                px, py = round(0x40 * (x + dx * cos - dy * sin)), round(0x40 * (height - y + dx * sin + dy * cos))
+                wanted[font] = state = (size, matrix, px, py)
+                key = (font, size, dpi, glyph_index, matrix_key, px & 63, py & 63, load_flags, mode)
+                bitmap = cache.get(key)
+                if bitmap is None:
+                    font.set_size(size, dpi)
+                    font._set_transform(matrix, [px, py])
+                    applied[font] = state
+                    rendered = font._render_glyph(glyph_index, load_flags, mode)
+                    buffer = rendered.buffer
+                    if mode is not RenderMode.NORMAL:
+                        buffer *= 0xff
+                    # the place relative to the whole pixel the glyph starts in
+                    bitmap = cache[key] = (buffer, rendered.left - (px >> 6), rendered.top - (py >> 6))
+                buffer, left, top = bitmap
+                # draw_text_image's y is downwards & the bitmap bottom side
+                draw(buffer, left + (px >> 6), int(height) - (top + (py >> 6)) + buffer.shape[0], 0, gc)
+            for font, state in wanted.items():
+                if applied.get(font) is not state:
+                    size, matrix, px, py = state
+                    font.set_size(size, dpi)
+                    font._set_transform(matrix, [px, py])
+            super()._draw_text_glyphs_and_boxes(gc, x, y, angle, (), boxes)
 
 
 class _Canvas(FigureCanvasAgg):

@@ -374,6 +374,37 @@ def test_figure_shortcuts_draw_the_same_pixels_and_leave_matplotlib_as_it_was(qc
             assert np.array_equal(np.asarray(img), np.asarray(fig.canvas.buffer_rgba()))
 
 
+def test_glyphs_drawn_again_from_their_bitmaps_are_the_pixels_matplotlib_draws(tmp_path):
+    # the renderer keeps each glyph's bitmap by font, size, transform and position within the pixel: text
+    # at any angle, mathtext (glyphs and rule boxes), unantialiased text, drawn once and again from the
+    # kept bitmaps, must give matplotlib's own pixels
+    from matplotlib.figure import Figure
+    from PIL import Image
+
+    from pipeline import plots
+
+    def figure(shift):
+        fig = Figure(figsize=(4.0, 3.0))
+        ax = fig.add_subplot()
+        ax.plot([0.0, 1.0], [0.0, 1.0])
+        for k, angle in enumerate((0.0, 90.0, 33.3, -120.0)):
+            ax.text(0.1 + 0.2 * k + shift, 0.5 + shift, f"{angle:g} deg: 0123456789", rotation=angle, fontsize=7 + k)
+        ax.text(0.5 + shift, 0.2, r"$\frac{a_w}{\sqrt{x^2}}$ [m/s²]", fontsize=11)
+        ax.text(0.2, 0.8 + shift, "no antialiasing 0123", antialiased=False)
+        ax.set_ylabel("rotated label (Wk) [m/s²]")
+        return fig
+
+    for shift in (0.0, 0.0, 0.013):  # the second from the kept bitmaps alone, the third at other positions
+        (path,) = plots._save(figure(shift), tmp_path / f"fast_{shift}", ("png",))
+        real = figure(shift)
+        real.set_dpi(plots.DPI)
+        plots.FigureCanvasAgg(real)
+        real.canvas.draw()
+        ours = np.asarray(Image.open(path))
+        assert np.array_equal(ours, np.asarray(real.canvas.buffer_rgba())), shift
+    assert plots._GLYPHS or "_draw_text_glyphs_and_boxes" not in vars(plots._Renderer)
+
+
 def test_png_of_a_transparent_figure_keeps_its_alpha(tmp_path):
     from matplotlib.figure import Figure
     from PIL import Image
