@@ -149,8 +149,9 @@ def figures_payload(result: CaseResult, out_dir: str | Path, vehicle: str | None
                     claim: str | None = None) -> dict:
     """What :func:`figures_task` needs to draw the figures of ``result`` in another process: the result
     without its live simulation objects (the problem and the two responses, rebuilt there from the case
-    and the vehicle: smaller to send, and the same bits), where to write, and where this process's numba
-    kernels are cached (the other process loads them from there instead of compiling them again).
+    and the vehicle: smaller to send, and the same bits) and without its objective's reference response
+    (no figure draws it), where to write, and where this process's numba kernels are cached (the other
+    process loads them from there instead of compiling them again).
 
     ``result``: the case result; ``out_dir``: the case's folder; ``vehicle``: the vehicle file the result was
     made with (None: the shipped vehicle); ``formats``: the figures' file formats; ``claim``: the name of
@@ -158,7 +159,9 @@ def figures_payload(result: CaseResult, out_dir: str | Path, vehicle: str | None
     """
     from numba.core import config
 
-    lean = replace(result, problem=None, start_response=None, optimum_response=None)
+    # the objective's reference response (a case with a reference suspension: 5 MB) is not drawn
+    context = None if result.context is None else replace(result.context, reference=None)
+    lean = replace(result, problem=None, start_response=None, optimum_response=None, context=context)
     return {"result": lean, "out_dir": str(out_dir), "vehicle": vehicle, "formats": tuple(formats),
             "numba_cache": config.CACHE_DIR or "", "claim": claim}
 

@@ -54,21 +54,24 @@ class StateSpace:
         :meth:`road_response`).
 
         ``f``: frequencies [Hz]; ``input_name``: an input's name, or {input: weight} where a weight is a number
-        or a function of s = j 2 pi f [rad/s]; ``output_name``: the output's name.
+        or a function of s = j 2 pi f [rad/s] (called once with the array of every frequency's s);
+        ``output_name``: the output's name.
+
+        All frequencies are solved in one batch ((s I - A) x = B u, numpy's LAPACK solve of each matrix): the
+        Bode figures ask for about a thousand frequencies per response, and a Python loop of single solves
+        was 30-60x the time (the same bits on the shipped cases' Bode data).
         """
         f = np.asarray(f, dtype=float)
         weights = {input_name: 1.0} if isinstance(input_name, str) else dict(input_name)
         o = self.output_index(output_name)
         n = self.A.shape[0]
-        out = np.empty(f.shape, dtype=complex)
-        for k, fk in enumerate(f.ravel()):
-            s = 2j * np.pi * fk
-            u = np.zeros(len(self.inputs), dtype=complex)
-            for name, wgt in weights.items():
-                u[self.input_index(name)] = wgt(s) if callable(wgt) else wgt
-            x = np.linalg.solve(s * np.eye(n) - self.A, self.B @ u)
-            out.ravel()[k] = self.C[o] @ x + self.D[o] @ u
-        return out
+        s = 2j * np.pi * f.ravel()
+        u = np.zeros((s.size, len(self.inputs)), dtype=complex)
+        for name, wgt in weights.items():
+            u[:, self.input_index(name)] = wgt(s) if callable(wgt) else wgt
+        rhs = (u @ self.B.T.astype(complex))[:, :, None]
+        x = np.linalg.solve(s[:, None, None] * np.eye(n) - self.A, rhs)[:, :, 0]
+        return (x @ self.C[o].astype(complex) + u @ self.D[o].astype(complex)).reshape(f.shape)
 
     def road_response(self, f, output_name: str, heights: dict[str, float], rates: dict[str, str]) -> np.ndarray:
         """Response to road heights where each height input has a paired rate input (rate = s * height).
