@@ -36,6 +36,8 @@ from pathlib import Path
 import matplotlib
 import numpy as np
 from matplotlib import font_manager, ft2font
+from matplotlib import transforms as mtransforms
+from matplotlib.axis import Axis
 from matplotlib.backends.backend_agg import FigureCanvasAgg, RendererAgg, get_hinting_flag
 from matplotlib.collections import LineCollection
 from matplotlib.colors import BoundaryNorm
@@ -719,6 +721,51 @@ def _fonts_in_memory():
         font_manager.ft2font, font_manager._get_font = ft2font, _ORIGINAL_GET_FONT
 
 
+# the digest of matplotlib 3.11's Axis._update_ticks, which _update_ticks_in_view follows
+_TICKS_IN_VIEW = _source_digest(getattr(Axis, "_update_ticks", None)) == "122a695355d09d27"
+
+
+def _update_ticks_in_view(axis) -> list:
+    """What matplotlib 3.11's ``Axis._update_ticks`` returns, the ticks to draw (positions and labels
+    updated), with ticks made and updated only for the locations it draws.
+
+    matplotlib makes a tick (five artists) for every location the locator gives and updates each, then
+    keeps those inside the view interval; a locator gives one or two outside it at each end (a quarter of
+    the case figures' ticks). The labels are still formatted from every location (a formatter's offset and
+    decimals depend on all of them), and a location is drawn by matplotlib's own test.
+
+    ``axis``: the axis.
+    """
+    transform = axis.get_transform()
+    low, high = axis.get_view_interval()
+    if low > high:
+        low, high = high, low
+    interval = transform.transform([low, high])
+
+    def drawn(loc) -> bool:
+        try:
+            return bool(mtransforms._interval_contains_close(interval, transform.transform(loc)))
+        except AssertionError:  # a masked value some scales make
+            return False
+
+    ticks = []
+    for kw, locator, locs, formatter, make in (
+            (axis._major_tick_kw, axis.get_major_locator(), axis.get_majorticklocs, axis.major.formatter,
+             axis.get_major_ticks),
+            (axis._minor_tick_kw, axis.get_minor_locator(), axis.get_minorticklocs, axis.minor.formatter,
+             axis.get_minor_ticks)):
+        if not axis._tick_group_visible(kw) or isinstance(locator, NullLocator):
+            continue
+        where = locs()
+        shown = [(loc, label) for loc, label in zip(where, formatter.format_ticks(where)) if drawn(loc)]
+        for tick, (loc, label) in zip(make(len(shown)), shown):
+            tick.update_position(loc)
+            tick.label1.set_text(label)
+            tick.label2.set_text(label)
+            ticks.append(tick)
+    return ticks
+
+
 def _ticks_once(fig: Figure):
     """Let every axis of ``fig`` compute its ticks, and the boxes of their labels, once per state; returns
     the function that takes this off again.
@@ -741,6 +788,8 @@ def _ticks_once(fig: Figure):
                 continue  # another matplotlib: nothing to patch, the drawing as it comes
             patched.append(axis)
             update, boxes = axis._update_ticks, axis._get_ticklabel_bboxes
+            if _TICKS_IN_VIEW and axis.axes.name != "3d":
+                update = functools.partial(_update_ticks_in_view, axis)
             last: dict = {}
 
             def state(axis=axis):
