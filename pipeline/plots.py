@@ -843,9 +843,9 @@ def _write_png(fig: Figure, canvas: FigureCanvasAgg, path) -> None:
     are mostly rows that repeat; an opaque figure's alpha bytes become zeros, which cost almost nothing
     compressed) and the rows go to ISA-L's deflate (:mod:`isal`, zlib where it is missing). Pillow's
     encoder tries the five filters on every row and keeps the best, half its time; taking the RGB bytes
-    out of the RGBA buffer row by row for an RGB file took longer than this whole encoding. 0.1-0.2x of
-    Pillow's encoding time, files within a few per cent of its size; any PNG reader reads them (the tests
-    read them with Pillow).
+    out of the RGBA buffer row by row for an RGB file took longer than this whole encoding. 4-10 ms a case
+    figure against 25-75 ms for that RGB file with zlib at level 3, files 10-13 % larger; any PNG reader
+    reads them (the tests read them with Pillow).
 
     ``fig``: the figure; ``canvas``: its Agg canvas; ``path``: the file to write.
     """
