@@ -52,14 +52,46 @@ HEAVY_FIRST = ("test_pipeline.py", "test_roll_comparison.py", "test_sweep.py", "
                "test_fullcar_manoeuvres.py", "test_fullcar_ride.py", "test_replay.py", "test_half_car.py")
 
 
+# Modules that use the same expensive session fixture, handed to one xdist worker as one unit (the first
+# module's place in HEAVY_FIRST, its tests first): a session fixture is built once per worker, so with the
+# modules on two workers it was built twice. paper_optima (the paper's six cases at full length) took
+# 5-6 CPU-s in each worker (2026-12-18, load average 4-5).
+SAME_WORKER = {"test_roll_comparison.py": "paper_optima", "test_cases.py": "paper_optima"}
+
+
+def _unit(nodeid: str) -> str:
+    """The xdist work unit of the test ``nodeid``: its module, or its SAME_WORKER group."""
+    module = nodeid.split("::", 1)[0]
+    group = SAME_WORKER.get(module.rsplit("/", 1)[-1])
+    return f"same worker: {group}" if group else nodeid.rsplit("::", 1)[0]
+
+
+@pytest.hookimpl(tryfirst=True)
+def pytest_xdist_make_scheduler(config, log):
+    """With ``--dist loadscope``, xdist's scheduler by module, but with the SAME_WORKER modules as one unit.
+
+    ``config``: the pytest configuration; ``log``: xdist's log producer for the scheduler.
+    """
+    if config.getvalue("dist") != "loadscope":
+        return None
+    from xdist.scheduler import LoadScopeScheduling
+
+    class _Scheduling(LoadScopeScheduling):
+        def _split_scope(self, nodeid):
+            return _unit(nodeid)
+
+    return _Scheduling(config, log)
+
+
 def pytest_collection_modifyitems(config, items):
     """Run the heaviest modules first (HEAVY_FIRST), each module's tests in their own order, every test kept.
 
     ``config``: the pytest configuration; ``items``: the collected tests, reordered in place.
     """
-    gone = [name for name in HEAVY_FIRST if not (Path(__file__).parent / name).is_file()]
+    gone = [name for name in [*HEAVY_FIRST, *SAME_WORKER] if not (Path(__file__).parent / name).is_file()]
     if gone:  # a renamed module would silently lose its place at the front
-        raise pytest.UsageError(f"tests/conftest.py HEAVY_FIRST names modules that do not exist: {gone}")
+        raise pytest.UsageError(f"tests/conftest.py HEAVY_FIRST or SAME_WORKER names modules that do not exist: "
+                                f"{gone}")
     rank = {name: i for i, name in enumerate(HEAVY_FIRST)}
     items.sort(key=lambda item: rank.get(item.path.name, len(rank)))  # stable: the rest keep their order
 
