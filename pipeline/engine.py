@@ -26,6 +26,7 @@ from __future__ import annotations
 import logging
 import os
 import shutil
+import signal
 import threading
 import time
 from collections.abc import Callable, Sequence
@@ -41,6 +42,10 @@ from lumped.schema import StrictModel, integer, number, unset
 
 PRE_SPAWN_ENV = {"OMP_NUM_THREADS": 1, "MKL_NUM_THREADS": 1, "OPENBLAS_NUM_THREADS": 1}
 CONNECT_TIMEOUT = 5.0  # s: an unreachable scheduler is an error after this
+STOP_WAIT = 3.0  # s: the longest Engine.close waits for a start under way once its workers are killed
+# the name distributed.nanny gives the worker processes it spawns (multiprocessing's process name)
+WORKER_PROCESS_NAME = "Dask Worker process (from Nanny)"
+DASK_LOGGERS = ("distributed", "distributed.worker", "distributed.nanny", "distributed.scheduler")
 WORKER_ENV = {"NUMBA_NUM_THREADS": "1", "OMP_NUM_THREADS": "1", "OPENBLAS_NUM_THREADS": "1",
               "MKL_NUM_THREADS": "1", "PYTHONWARNINGS": "ignore::DeprecationWarning"}
 
@@ -58,6 +63,13 @@ class EngineTable(StrictModel):
 
 class EngineError(SuspoptError):
     """The engine cannot run the job (scheduler unreachable, workers missing or unable to import suspopt)."""
+
+
+class _Closed(EngineError):
+    """The engine was closed while it was starting (in the background)."""
+
+    def __init__(self):
+        super().__init__("the engine was closed while it was starting")
 
 
 @dataclass(frozen=True)
@@ -313,10 +325,7 @@ class WorkerSetup(WorkerPlugin):
                         fcntl.flock(lock, fcntl.LOCK_EX)
                     _copy_tree(local, seed)
                     if not compiled:
-                        try:
-                            stamp.touch()
-                        except OSError:  # a seed that cannot be written: the workers warm up one by one
-                            pass
+                        _write_stamp(stamp, self.warm)
             finally:
                 fcntl.flock(lock, fcntl.LOCK_UN)
 
@@ -324,6 +333,41 @@ class WorkerSetup(WorkerPlugin):
 def _listing(folder: Path) -> dict[str, tuple[int, int]]:
     """The files under ``folder`` with their size and modification time [ns]: what a warm-up wrote."""
     return {str(f): (st.st_size, st.st_mtime_ns) for f in folder.rglob("*") if f.is_file() and (st := f.stat())}
+
+
+def _stamp_owner(warm: str) -> str:
+    """What a seed's stamp holds: the warm-up function and this installation's kernel source folders, one a
+    line, so that a later code version of the same installation knows the stamp for its own."""
+    return "\n".join([warm, *(str(r.resolve()) for r in _package_roots())])
+
+
+def _write_stamp(stamp: Path, warm: str) -> None:
+    """Stamp the seed (``stamp``, named by :func:`_warm_stamp`) for the warm-up ``warm`` ("module:function")
+    of this code version, and remove the stamps it makes stale: those of this installation's other code
+    versions, of installations no longer on disk, and stamps that name no installation (written by older
+    code), which would otherwise pile up, one per code version; the stamps of the other installations
+    sharing the seed (other clones) stay. A seed that cannot be written is left as it is (the workers then
+    warm up one by one under its lock).
+
+    ``stamp``: the stamp file in the seed; ``warm``: the warm-up function.
+    """
+    owner = _stamp_owner(warm)
+    try:
+        tmp = stamp.with_name(f"{stamp.name}.{os.getpid()}.tmp")
+        tmp.write_text(owner)
+        os.replace(tmp, stamp)
+    except OSError:
+        return
+    for old in stamp.parent.glob(".warm-*"):
+        if old == stamp or old.name.endswith(".tmp"):
+            continue
+        try:
+            text = old.read_text()
+        except OSError:
+            continue
+        lines = text.splitlines()
+        if text == owner or len(lines) < 2 or not all(Path(r).is_dir() for r in lines[1:]):
+            old.unlink(missing_ok=True)
 
 
 def _warm_stamp(warm: str) -> str:
@@ -415,6 +459,8 @@ class Engine:
         self._starter: threading.Thread | None = None
         self._start_error: BaseException | None = None
         self._pending: list[Batch] | None = None
+        self._closing = threading.Event()  # set by close() for the start under way (its own event)
+        self._others: set[int] = set()  # other engines' worker processes in this process (_stop_workers)
         self._lock = threading.Lock()
 
     @property
@@ -454,6 +500,13 @@ class Engine:
         self.close()
 
     def start(self) -> None:
+        """Start the local cluster (or connect to the scheduler) and set up every worker (its cache, the
+        warm-up); returns when the workers are ready."""
+        self._start(threading.Event())
+
+    def _start(self, closing: threading.Event) -> None:
+        """:meth:`start`, stopping with :class:`_Closed` after a step once ``closing`` is set (by
+        :meth:`close`, for a start in the background)."""
         if self.serial or self.client is not None:
             if self.serial and self.warm:
                 _resolve(self.warm)()
@@ -462,7 +515,7 @@ class Engine:
         from distributed import Client, LocalCluster
 
         # the workers' own logs go nowhere unless something is wrong
-        for name in ("distributed", "distributed.worker", "distributed.nanny", "distributed.scheduler"):
+        for name in DASK_LOGGERS:
             logging.getLogger(name).setLevel(logging.ERROR)
         # distributed sets MALLOC_TRIM_THRESHOLD_=65536 in its workers by default; with the many 160 kB
         # signal arrays of a lumped run that made every task about 20 % slower (measured), so the
@@ -480,9 +533,10 @@ class Engine:
                         f"{self.scheduler} --nthreads 1', or leave --scheduler out to use this machine's cores"
                     ) from None
             else:
-                self.cluster = LocalCluster(n_workers=self.workers, threads_per_worker=1, processes=True,
-                                            dashboard_address=None, silence_logs=logging.ERROR, env=WORKER_ENV)
-                self.client = Client(self.cluster, set_as_default=False)
+                self._adopt(closing, cluster=LocalCluster(
+                    n_workers=self.workers, threads_per_worker=1, processes=True, dashboard_address=None,
+                    silence_logs=logging.ERROR, env=WORKER_ENV))
+                self._adopt(closing, client=Client(self.cluster, set_as_default=False))
         if self.scheduler and not self.client.scheduler_info(n_workers=-1)["workers"]:
             try:
                 self.client.wait_for_workers(1, timeout=self.connect_timeout)
@@ -493,23 +547,81 @@ class Engine:
         try:
             self.client.register_plugin(WorkerSetup(self.warm), name=WorkerSetup.name)
         except Exception as e:
+            if closing.is_set():  # the workers were stopped under it (close)
+                raise _Closed() from None
             where = self.describe()
             self.close()
             raise EngineError(f"the workers of {where} could not be set up ({type(e).__name__}: {e}); "
                               "every worker needs the same suspopt installed") from None
+        if closing.is_set():
+            raise _Closed()
         if self.nice and self.cluster is not None:
             _renice(self.worker_pids(), self.nice)
 
+    def _adopt(self, closing: threading.Event, cluster=None, client=None) -> None:
+        """Keep the ``cluster`` or ``client`` just made by the start, for :meth:`close` to stop; if ``closing``
+        is set already, stop it here instead and raise :class:`_Closed`."""
+        with self._lock:
+            if not closing.is_set():
+                if cluster is not None:
+                    self.cluster = cluster
+                if client is not None:
+                    self.client = client
+                return
+        for made in (client, cluster):
+            if made is not None:
+                made.close()
+        raise _Closed()
+
     def close(self) -> None:
-        if self._starter is not None:  # a start still under way: let it finish, then stop what it started
-            self._starter.join()
+        """Stop the engine: the client, and the local cluster with its workers. A start still under way in
+        the background (:meth:`start_in_background`) is cut short instead of awaited: its workers' warm-up
+        takes seconds (longer on a loaded machine, and the nannies would wait for it before stopping a
+        worker), so their processes are killed (:meth:`_stop_workers`) and the engine is closed within
+        about :data:`STOP_WAIT`."""
+        starter = self._starter
+        if starter is not None and starter is not threading.current_thread():
+            self._closing.set()
+            deadline = time.monotonic() + STOP_WAIT
+            while starter.is_alive() and time.monotonic() < deadline:
+                self._stop_workers()
+                starter.join(0.05)
             self._starter = None
-        if self.client is not None:
-            self.client.close()
-            self.client = None
-        if self.cluster is not None:
-            self.cluster.close()
-            self.cluster = None
+        with self._lock:
+            client, cluster, self.client, self.cluster = self.client, self.cluster, None, None
+        if client is not None:
+            client.close()
+        if cluster is not None:
+            cluster.close()
+
+    def _stop_workers(self) -> None:
+        """Kill the worker processes of this engine's local cluster (SIGKILL), having first told their
+        nannies not to start them again: those the cluster lists, and while it is being made those the
+        nannies of this process spawned since the start began (multiprocessing's children of the name
+        distributed gives them). A worker's own task and warm-up are lost; a start is what is being
+        stopped."""
+        import multiprocessing
+
+        # the scheduler's messages to the killed workers fail, and their futures are reported when collected:
+        # noise after a Ctrl-C, not news
+        for name in (*DASK_LOGGERS, "asyncio"):
+            logging.getLogger(name).setLevel(logging.CRITICAL)
+        cluster = self.cluster
+        nannies = list(getattr(cluster, "workers", {}).values()) if cluster is not None else []
+        pids = set()
+        for nanny in nannies:
+            if hasattr(nanny, "close_gracefully"):
+                nanny.close_gracefully(reason="suspopt-engine-close")
+            proc = getattr(nanny, "process", None)
+            pids.add(getattr(proc, "pid", None))
+        for child in multiprocessing.active_children():
+            if child.name == WORKER_PROCESS_NAME and child.pid not in self._others:
+                pids.add(child.pid)
+        for pid in pids - {None}:
+            try:
+                os.kill(pid, signal.SIGKILL)
+            except OSError:  # gone already
+                pass
 
     def start_in_background(self) -> None:
         """Start the engine (the local cluster and its workers' warm-up) in a background thread, so the caller
@@ -517,12 +629,17 @@ class Engine:
         the workers are ready) and :meth:`wait_started` re-raises an error of the start."""
         if self.serial or self.client is not None or self._starter is not None:
             return
+        import multiprocessing
+
         self._start_error = None
         self._pending = []
+        self._closing = closing = threading.Event()
+        # the worker processes of other engines of this process, which _stop_workers leaves alone
+        self._others = {c.pid for c in multiprocessing.active_children() if c.name == WORKER_PROCESS_NAME}
 
         def start():
             try:
-                self.start()
+                self._start(closing)
             except BaseException as e:  # re-raised in the caller's thread by wait_started
                 self._start_error = e
             with self._lock:

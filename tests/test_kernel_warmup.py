@@ -165,3 +165,28 @@ def test_workers_warm_up_beside_each_other_once_the_seed_holds_every_kernel(tmp_
     assert _PROBE["lock_free"] == [False, False, True, True]
     assert (seed / sub / "new4.nbc").is_file()
     assert (tmp_path / "worker4" / "numba-cache" / sub / "new1.nbc").is_file()  # seeded from the seed
+
+
+def test_a_new_stamp_removes_the_stale_ones_and_keeps_other_installations(tmp_path, monkeypatch):
+    # one stamp per code version would pile up in the seed: writing this version's removes this
+    # installation's older ones, those of installations gone from disk and those naming none (older code),
+    # and keeps those of another installation that still exists
+    from types import SimpleNamespace
+
+    from pipeline.engine import WorkerSetup, _stamp_owner, _warm_stamp
+
+    seed = tmp_path / "cache" / "numba"
+    seed.mkdir(parents=True)
+    monkeypatch.setenv("SUSPOPT_CACHE_DIR", str(tmp_path / "cache"))
+    warm = f"{__name__}:_probe_warm"
+    other_clone = tmp_path / "other" / "lumped"
+    other_clone.mkdir(parents=True)
+    stamps = {"older version": _stamp_owner(warm), "no owner": "",
+              "gone clone": f"{warm}\n{tmp_path / 'gone' / 'lumped'}", "other clone": f"{warm}\n{other_clone}"}
+    for k, text in enumerate(stamps.values()):
+        (seed / f".warm-{k:032d}").write_text(text)
+    _PROBE.update(seed=seed, lock_free=[], write=None)
+    WorkerSetup(warm).setup(SimpleNamespace(local_directory=str(tmp_path / "worker")))
+    current = seed / f".warm-{_warm_stamp(warm)}"
+    assert current.read_text() == _stamp_owner(warm)
+    assert sorted(p.name for p in seed.glob(".warm-*")) == sorted([current.name, f".warm-{3:032d}"])
