@@ -19,11 +19,18 @@ run, only when no full-car run waits or runs), to compare the variants on a give
 ``--cold``).
 
 ``--worker-start`` instead times the start of the job's engine alone (``Engine(workers=2,
-warm="pipeline.series:warm").start()``, the warm-up included): its wall time and each worker's CPU time
-afterwards (psutil), ``--repeat`` times.
+warm="pipeline.series:warm").start()``, the warm-up included): its wall time, each worker's CPU time
+afterwards and the main process's (psutil), then with ``--idle S`` the CPU time each process spends in
+S seconds of an idle engine (Dask's periodic callbacks, paid however busy the workers are), ``--repeat``
+times. ``--processes`` runs the job with a psutil poll of this process's threads (the main thread, Dask's
+event loop, which runs the scheduler, the nannies and the client, numba's threads) and of its child
+processes (the workers, the background compile) every 0.2 s, and prints each one's CPU time.
+``--dask-defaults`` runs every other repetition with distributed's own periodic callbacks instead of the
+engine's quieter ones (``pipeline.engine.QUIET_TIMERS``), to compare the two in the same process.
 
 Run:  python benchmarks/pipeline_time.py [--cold] [--sequential] [--one-worker] [--repeat N] [--timeline]
-      [--worker-nice N] [--figures {idle,done,at once}] [--worker-start]
+      [--worker-nice N] [--figures {idle,done,at once}] [--worker-start [--idle S]] [--processes]
+      [--dask-defaults]
 """
 
 from __future__ import annotations
@@ -42,17 +49,21 @@ from pipeline.config import load_config
 from pipeline.job import run_pipeline
 
 
-def timed(config, out, early_start: bool = True, timeline: list | None = None) -> tuple[float, dict, float, float]:
+def timed(config, out, early_start: bool = True, timeline: list | None = None,
+          docs: list | None = None) -> tuple[float, dict, float, float]:
     """Wall time [s] of the job ``config`` written to ``out``, its phase times [s], the CPU time [s] this
     process and its finished children (the workers) used, and this process's own share of it [s] (the main
     process, whose chain is the job's critical path).
 
     ``config``: the run configuration; ``out``: the output folder; ``early_start``: run_pipeline's option;
-    ``timeline``: a list for the job's schedule (run_pipeline's ``timeline``), or None.
+    ``timeline``: a list for the job's schedule (run_pipeline's ``timeline``), or None; ``docs``: a list to
+    which the job's summary is appended (None: not kept).
     """
     cpu0, own0 = _cpu(), _cpu(own=True)
     t0 = time.perf_counter()
     doc = run_pipeline(config, out, progress=False, early_start=early_start, timeline=timeline)
+    if docs is not None:
+        docs.append(doc)
     return time.perf_counter() - t0, doc["timings_s"], _cpu() - cpu0, _cpu(own=True) - own0
 
 
@@ -127,28 +138,177 @@ def cold(args) -> None:
             print_timeline(events, job_wall)
 
 
-def worker_start(repeat: int) -> None:
-    """Print the wall time of the job's engine start (two workers and their warm-up) and each worker's CPU
-    time [s] after it, ``repeat`` times.
+class ProcessCPU:
+    """CPU time [s] of this process's threads (by Python thread name; "native" for threads Python did not
+    start, numba's) and of its child processes (by pid, with their command line) while the block runs,
+    polled with psutil every ``interval`` [s] in a thread of its own (its own CPU time is listed as
+    "cpu-poll"), so that a process or thread gone before the end keeps its last reading."""
 
-    ``repeat``: how many starts.
+    def __init__(self, interval: float = 0.2):
+        import threading
+
+        self.interval = interval
+        self.threads: dict[int, tuple[str, float]] = {}
+        self.children: dict[int, tuple[str, float]] = {}
+        self._stop = threading.Event()
+        self._thread = threading.Thread(target=self._poll, name="cpu-poll", daemon=True)
+
+    def sample(self) -> None:
+        """Read every thread's and child process's CPU time now."""
+        import threading
+
+        import psutil
+
+        me = psutil.Process()
+        names = {t.native_id: t.name for t in threading.enumerate()}
+        for th in me.threads():
+            name = names.get(th.id) or self.threads.get(th.id, ("native", 0.0))[0]
+            self.threads[th.id] = (name, th.user_time + th.system_time)
+        for child in me.children(recursive=True):
+            try:
+                with child.oneshot():
+                    cmd = " ".join(child.cmdline()) or self.children.get(child.pid, ("?", 0.0))[0]
+                    self.children[child.pid] = (cmd, sum(child.cpu_times()[:2]))
+            except psutil.Error:  # gone meanwhile: its last reading stays
+                pass
+
+    def _poll(self) -> None:
+        while not self._stop.wait(self.interval):
+            self.sample()
+
+    def __enter__(self):
+        self.sample()
+        self.first = (dict(self.threads), dict(self.children))
+        self._thread.start()
+        return self
+
+    def __exit__(self, *exc):
+        self._stop.set()
+        self._thread.join()
+        self.sample()
+
+    def by_thread(self) -> dict[str, float]:
+        """CPU time [s] of this process's threads while the block ran, summed by name (numbered names, e.g. a
+        pool's, as one)."""
+        out: dict[str, float] = {}
+        for tid, (name, cpu) in self.threads.items():
+            key = name.rstrip("0123456789_- ") or name
+            out[key] = out.get(key, 0.0) + cpu - self.first[0].get(tid, ("", 0.0))[1]
+        return out
+
+    def by_child(self) -> dict[int, tuple[str, float]]:
+        """Each child process's command line and CPU time [s] while the block ran."""
+        return {pid: (cmd, cpu - self.first[1].get(pid, ("", 0.0))[1]) for pid, (cmd, cpu) in self.children.items()}
+
+
+def _kind(cmd: str) -> str:
+    """What a child process of the job is, from its command line ``cmd``."""
+    if "resource_tracker" in cmd:
+        return "multiprocessing's resource tracker"
+    if "spawn_main" in cmd:
+        return "Dask worker"
+    if "warm_kernels" in cmd:
+        return "background compile of the lumped kernels"
+    return cmd[:60]
+
+
+def print_processes(cpu: ProcessCPU) -> None:
+    """Print the CPU time [s] of each thread and child process while ``cpu``'s block ran, and their sums.
+
+    ``cpu``: the readings.
     """
-    import psutil
+    threads, children = cpu.by_thread(), cpu.by_child()
+    for k, v in sorted(threads.items(), key=lambda kv: -kv[1]):
+        if v >= 0.005:
+            print(f"    main process, thread {k}: {v:.2f} CPU-s")
+    for pid, (cmd, c) in sorted(children.items()):
+        if c >= 0.005:
+            print(f"    child {pid} ({_kind(cmd)}): {c:.2f} CPU-s")
+    print(f"    sum: main process {sum(threads.values()):.2f} CPU-s, children "
+          f"{sum(c for _, c in children.values()):.2f} CPU-s")
 
+
+def worker_start(repeat: int, idle: float, dask_defaults: bool) -> None:
+    """Print the wall time of the job's engine start (two workers and their warm-up), each worker's and the
+    main process's CPU time [s] in it, and then the CPU time of each in ``idle`` seconds of an idle engine,
+    ``repeat`` times.
+
+    ``repeat``: how many starts; ``idle``: the idle time measured after each start [s] (0: none);
+    ``dask_defaults``: every other start with distributed's own periodic callbacks.
+    """
+    import copy
+
+    from pipeline import engine as engine_module
     from pipeline.engine import Engine
 
-    for _ in range(repeat):
+    quiet = copy.deepcopy(engine_module.QUIET_TIMERS)
+    for k in range(repeat):
+        defaults = dask_defaults and k % 2 == 1
+        engine_module.QUIET_TIMERS = {} if defaults else quiet
+        label = "distributed's periodic callbacks" if defaults else "the engine's (QUIET_TIMERS)"
         t0 = time.perf_counter()
         engine = Engine(workers=2, warm="pipeline.series:warm")
         try:
-            engine.start()
+            with ProcessCPU() as started:
+                engine.start()
             wall = time.perf_counter() - t0
-            cpu = [sum(psutil.Process(p).cpu_times()[:2]) for p in engine.worker_pids()]
+            load = os.getloadavg()
+            print(f"engine start (2 workers, warm-up), {label}: {wall:.1f} s wall; load average "
+                  f"{load[0]:.2f} {load[1]:.2f}")
+            print_processes(started)
+            if idle > 0:
+                with ProcessCPU() as idled:
+                    time.sleep(idle)
+                print(f"  idle for {idle:g} s:")
+                print_processes(idled)
         finally:
             engine.close()
-        load = os.getloadavg()
-        print(f"engine start (2 workers, warm-up): {wall:.1f} s wall; worker CPU "
-              f"{', '.join(f'{c:.2f}' for c in cpu)} s; load average {load[0]:.2f} {load[1]:.2f}")
+            engine_module.QUIET_TIMERS = quiet
+
+
+def results_digest(doc: dict) -> str:
+    """A digest of a job's results in its summary ``doc``: the cases, the verification runs and the
+    cross-fidelity comparison, without any time measured (keys naming a time or a wall time)."""
+    import hashlib
+
+    def strip(x):
+        if isinstance(x, dict):
+            return {k: strip(v) for k, v in x.items() if "time" not in k and "wall" not in k}
+        if isinstance(x, list):
+            return [strip(v) for v in x]
+        return x
+
+    kept = {k: strip(doc.get(k)) for k in ("cases", "verification", "cross_fidelity")}
+    return hashlib.sha256(json.dumps(kept, sort_keys=True).encode()).hexdigest()[:16]
+
+
+def processes(args) -> None:
+    """Run the default job ``args.repeat`` times (every other one with distributed's own periodic callbacks
+    with ``args.dask_defaults``) and print the CPU time of each thread of this process and of each child
+    process.
+
+    ``args``: the parsed command line.
+    """
+    import copy
+
+    from pipeline import engine as engine_module
+
+    quiet = copy.deepcopy(engine_module.QUIET_TIMERS)
+    config = load_config()
+    with tempfile.TemporaryDirectory() as tmp:
+        for k in range(args.repeat):
+            defaults = args.dask_defaults and k % 2 == 1
+            engine_module.QUIET_TIMERS = {} if defaults else quiet
+            try:
+                docs = []
+                with ProcessCPU() as cpu:
+                    wall, t, total, own = timed(config, f"{tmp}/job{k}", docs=docs)
+            finally:
+                engine_module.QUIET_TIMERS = quiet
+            label = "default job, distributed's periodic callbacks" if defaults else "default job"
+            report(label, wall, t, total, config.workers, own)
+            print_processes(cpu)
+            print(f"    results digest {results_digest(docs[0])} (the cases, the runs, the comparison; no times)")
 
 
 def main():
@@ -165,9 +325,17 @@ def main():
                     help="when a case's figure task goes to the workers (pipeline.job._CaseFigures.SEND; "
                          "default: the job's, idle)")
     ap.add_argument("--worker-start", action="store_true", help="time the engine's start alone")
+    ap.add_argument("--idle", type=float, default=0.0,
+                    help="with --worker-start: also the CPU time of S seconds of an idle engine")
+    ap.add_argument("--processes", action="store_true", help="the CPU time of each process and thread of the job")
+    ap.add_argument("--dask-defaults", action="store_true",
+                    help="every other repetition with distributed's own periodic callbacks")
     args = ap.parse_args()
     if args.worker_start:
-        worker_start(args.repeat)
+        worker_start(args.repeat, args.idle, args.dask_defaults)
+        return
+    if args.processes:
+        processes(args)
         return
     from pipeline.job import _CaseFigures, _FullCarRuns
 

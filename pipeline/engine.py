@@ -46,6 +46,16 @@ STOP_WAIT = 3.0  # s: the longest Engine.close waits for a start under way once 
 # the name distributed.nanny gives the worker processes it spawns (multiprocessing's process name)
 WORKER_PROCESS_NAME = "Dask Worker process (from Nanny)"
 DASK_LOGGERS = ("distributed", "distributed.worker", "distributed.nanny", "distributed.scheduler")
+# distributed's periodic callbacks, for the dashboard and for clusters of many workers, woke each worker's
+# event loop about 300 times a second (its statistical profiler every 10 ms, the loop-health tick every 20
+# ms, the memory monitor every 100 ms, psutil's system monitor every 500 ms) and the main process's loop
+# (the scheduler and the nannies) as often: 0.035 CPU-s a second in each worker and 0.05 in the main
+# process, idle or not, about 6 CPU-s of a one-minute job (benchmarks/pipeline_time.py --worker-start
+# --idle). No task uses them: the profiler is off, the others run every second or two (the memory
+# monitor still stops a runaway worker)
+QUIET_TIMERS = {"distributed.worker.profile.enabled": False, "distributed.admin.tick.interval": "1s",
+                "distributed.admin.system-monitor.interval": "2s",
+                "distributed.worker.memory.monitor-interval": "1s"}
 WORKER_ENV = {"NUMBA_NUM_THREADS": "1", "OMP_NUM_THREADS": "1", "OPENBLAS_NUM_THREADS": "1",
               "MKL_NUM_THREADS": "1", "PYTHONWARNINGS": "ignore::DeprecationWarning"}
 
@@ -522,7 +532,7 @@ class Engine:
         # workers keep glibc's own adaptive threshold
         with dask.config.set({"distributed.scheduler.work-stealing": True, "distributed.admin.tick.limit": "60s",
                               "distributed.worker.daemon": True,
-                              "distributed.nanny.pre-spawn-environ": PRE_SPAWN_ENV}):
+                              "distributed.nanny.pre-spawn-environ": PRE_SPAWN_ENV, **QUIET_TIMERS}):
             if self.scheduler:
                 try:
                     self.client = Client(self.scheduler, timeout=self.connect_timeout, set_as_default=False)
