@@ -300,14 +300,25 @@ def processes(args) -> None:
             defaults = args.dask_defaults and k % 2 == 1
             engine_module.QUIET_TIMERS = {} if defaults else quiet
             try:
-                docs = []
+                docs, events = [], []
                 with ProcessCPU() as cpu:
-                    wall, t, total, own = timed(config, f"{tmp}/job{k}", docs=docs)
+                    wall, t, total, own = timed(config, f"{tmp}/job{k}", timeline=events, docs=docs)
             finally:
                 engine_module.QUIET_TIMERS = quiet
             label = "default job, distributed's periodic callbacks" if defaults else "default job"
             report(label, wall, t, total, config.workers, own)
             print_processes(cpu)
+            # a worker's CPU outside its tasks: its start (spawn, imports, warm-up), Dask's periodic callbacks
+            # and the task data in and out (a task's CPU is its process's, all threads, while it ran)
+            outside = []
+            for pid, (_, c) in sorted(cpu.by_child().items()):
+                tasks = [e for e in events if e["where"] == f"worker {pid}"]
+                if tasks:
+                    in_tasks = sum(e.get("cpu") or 0.0 for e in tasks)
+                    outside.append(c - in_tasks)
+                    print(f"    worker {pid}: {len(tasks)} tasks, {in_tasks:.2f} CPU-s in them, {c - in_tasks:.2f} "
+                          "CPU-s outside")
+            print(f"    the workers' CPU outside their tasks: {sum(outside):.2f} CPU-s")
             print(f"    results digest {results_digest(docs[0])} (the cases, the runs, the comparison; no times)")
 
 
