@@ -18,7 +18,9 @@ installation's other processes cached beside the sources (the job's main process
 the kernels are compiled once per machine and code version, and loaded from the cache by every later
 worker; then the job's warm-up runs (compiles or loads every kernel the tasks will use) before the first
 task. Workers of the local cluster
-die with the process that started them (distributed's child processes watch a pipe to their parent).
+die with the process that started them (distributed's child processes watch a pipe to their parent), and
+a close while they still start (a Ctrl-C during the job's first seconds) kills them instead of waiting
+for their warm-up.
 """
 
 from __future__ import annotations
