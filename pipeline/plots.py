@@ -22,6 +22,8 @@ from __future__ import annotations
 
 import functools
 import gc
+import hashlib
+import inspect
 import io
 import math
 import struct
@@ -34,10 +36,13 @@ from pathlib import Path
 import matplotlib
 import numpy as np
 from matplotlib import font_manager, ft2font
-from matplotlib.backends.backend_agg import FigureCanvasAgg, RendererAgg
+from matplotlib import transforms as mtransforms
+from matplotlib.axis import Axis
+from matplotlib.backends.backend_agg import FigureCanvasAgg, RendererAgg, get_hinting_flag
 from matplotlib.collections import LineCollection
-from matplotlib.colors import BoundaryNorm, to_rgba
+from matplotlib.colors import BoundaryNorm
 from matplotlib.figure import Figure
+from matplotlib.ft2font import RenderMode
 from matplotlib.lines import Line2D
 from matplotlib.ticker import FixedLocator, FuncFormatter, MaxNLocator, NullFormatter, NullLocator
 
@@ -544,6 +549,21 @@ def _gc_paused():
         gc.enable()
 
 
+def _source_digest(fn) -> str | None:
+    """A digest of the source of the function ``fn`` (None: no source, or no function)."""
+    try:
+        return hashlib.sha256(inspect.getsource(fn).encode()).hexdigest()[:16]
+    except (OSError, TypeError):
+        return None
+
+
+# the digest of matplotlib 3.11's RendererAgg._draw_text_glyphs_and_boxes, which _Renderer's follows: with
+# any other version of it, matplotlib's own is used
+_GLYPH_LOOP = "ccc4749c98095394"
+_GLYPHS: dict = {}  # (font, size, dpi, glyph, transform, position in the pixel, flags, mode) -> its bitmap
+_GLYPHS_KEPT = 100_000  # bitmaps kept (a few hundred bytes each); the case figures of a job draw about 8,000
+
+
 class _Renderer(RendererAgg):
     """matplotlib's Agg renderer, which also answers a font's line metrics (ascent, descent and line gap
     [px] from its OS/2 or hhea table) once per font and size instead of for every text extent: matplotlib
@@ -573,6 +593,65 @@ class _Renderer(RendererAgg):
                 break
             self._line_metrics[prop.copy()] = known  # a copy: FontProperties is mutable
         return known
+
+    if _source_digest(getattr(RendererAgg, "_draw_text_glyphs_and_boxes", None)) == _GLYPH_LOOP:
+        def _draw_text_glyphs_and_boxes(self, gc, x, y, angle, glyphs, boxes):
+            """Draw the glyphs of a text as matplotlib 3.11's renderer does, each rendered by FreeType once
+            per process for each font, size, glyph, transform and position within its pixel
+            (:data:`_GLYPHS`), then the boxes (mathtext rules) by matplotlib's own code.
+
+            FreeType renders a glyph at the text's position given in 1/64 px; moved by whole pixels the
+            outline, and so the bitmap, moves by whole pixels, and the bitmap is the same. Two thirds of
+            the glyphs the case figures draw are such repeats (digits, letters of the labels); each
+            FreeType render loads and hints the glyph anew. Each font is left with the size and
+            transform matplotlib's loop leaves it with. ``tests/test_inspection.py`` compares the pixels
+            with matplotlib's own drawing.
+
+            ``gc``: the graphics context; ``x``, ``y``: the text's position [px] (y downwards); ``angle``:
+            its angle [deg]; ``glyphs``: (font, size [pt], glyph index, slant, extend, dx, dy [px]) each;
+            ``boxes``: (dx, dy, width, height) [px] each.
+            """
+            cos = math.cos(math.radians(angle))
+            sin = math.sin(math.radians(angle))
+            load_flags = get_hinting_flag()
+            mode = RenderMode.NORMAL if gc.get_antialiased() else RenderMode.MONO
+            height, dpi, draw, cache = self.height, self.dpi, self._renderer.draw_text_image, _GLYPHS
+            if len(cache) > _GLYPHS_KEPT:
+                cache.clear()
+            matrices: dict = {}
+            applied: dict = {}  # font -> (size, matrix, position) set on it here
+            wanted: dict = {}  # font -> the same, as matplotlib's loop would leave it
+            for font, size, glyph_index, slant, extend, dx, dy in glyphs:  # dy is upwards
+                known = matrices.get((slant, extend))
+                if known is None:
+                    m = (0x10000 * np.array([[cos, -sin], [sin, cos]])
+                         @ [[extend, extend * slant], [0, 1]]).round().astype(int)
+                    known = matrices[(slant, extend)] = (m, tuple(m.ravel().tolist()))
+                matrix, matrix_key = known
+                # FreeType's y is upwards
+                px, py = round(0x40 * (x + dx * cos - dy * sin)), round(0x40 * (height - y + dx * sin + dy * cos))
+                wanted[font] = state = (size, matrix, px, py)
+                key = (font, size, dpi, glyph_index, matrix_key, px & 63, py & 63, load_flags, mode)
+                bitmap = cache.get(key)
+                if bitmap is None:
+                    font.set_size(size, dpi)
+                    font._set_transform(matrix, [px, py])
+                    applied[font] = state
+                    rendered = font._render_glyph(glyph_index, load_flags, mode)
+                    buffer = rendered.buffer
+                    if mode is not RenderMode.NORMAL:
+                        buffer *= 0xff
+                    # the place relative to the whole pixel the glyph starts in
+                    bitmap = cache[key] = (buffer, rendered.left - (px >> 6), rendered.top - (py >> 6))
+                buffer, left, top = bitmap
+                # draw_text_image's y is downwards & the bitmap bottom side
+                draw(buffer, left + (px >> 6), int(height) - (top + (py >> 6)) + buffer.shape[0], 0, gc)
+            for font, state in wanted.items():
+                if applied.get(font) is not state:
+                    size, matrix, px, py = state
+                    font.set_size(size, dpi)
+                    font._set_transform(matrix, [px, py])
+            super()._draw_text_glyphs_and_boxes(gc, x, y, angle, (), boxes)
 
 
 class _Canvas(FigureCanvasAgg):
@@ -642,6 +721,51 @@ def _fonts_in_memory():
         font_manager.ft2font, font_manager._get_font = ft2font, _ORIGINAL_GET_FONT
 
 
+# the digest of matplotlib 3.11's Axis._update_ticks, which _update_ticks_in_view follows
+_TICKS_IN_VIEW = _source_digest(getattr(Axis, "_update_ticks", None)) == "122a695355d09d27"
+
+
+def _update_ticks_in_view(axis) -> list:
+    """What matplotlib 3.11's ``Axis._update_ticks`` returns, the ticks to draw (positions and labels
+    updated), with ticks made and updated only for the locations it draws.
+
+    matplotlib makes a tick (five artists) for every location the locator gives and updates each, then
+    keeps those inside the view interval; a locator gives one or two outside it at each end (a quarter of
+    the case figures' ticks). The labels are still formatted from every location (a formatter's offset and
+    decimals depend on all of them), and a location is drawn by matplotlib's own test.
+
+    ``axis``: the axis.
+    """
+    transform = axis.get_transform()
+    low, high = axis.get_view_interval()
+    if low > high:
+        low, high = high, low
+    interval = transform.transform([low, high])
+
+    def drawn(loc) -> bool:
+        try:
+            return bool(mtransforms._interval_contains_close(interval, transform.transform(loc)))
+        except AssertionError:  # a masked value some scales make
+            return False
+
+    ticks = []
+    for kw, locator, locs, formatter, make in (
+            (axis._major_tick_kw, axis.get_major_locator(), axis.get_majorticklocs, axis.major.formatter,
+             axis.get_major_ticks),
+            (axis._minor_tick_kw, axis.get_minor_locator(), axis.get_minorticklocs, axis.minor.formatter,
+             axis.get_minor_ticks)):
+        if not axis._tick_group_visible(kw) or isinstance(locator, NullLocator):
+            continue
+        where = locs()
+        shown = [(loc, label) for loc, label in zip(where, formatter.format_ticks(where)) if drawn(loc)]
+        for tick, (loc, label) in zip(make(len(shown)), shown):
+            tick.update_position(loc)
+            tick.label1.set_text(label)
+            tick.label2.set_text(label)
+            ticks.append(tick)
+    return ticks
+
+
 def _ticks_once(fig: Figure):
     """Let every axis of ``fig`` compute its ticks, and the boxes of their labels, once per state; returns
     the function that takes this off again.
@@ -664,6 +788,8 @@ def _ticks_once(fig: Figure):
                 continue  # another matplotlib: nothing to patch, the drawing as it comes
             patched.append(axis)
             update, boxes = axis._update_ticks, axis._get_ticklabel_bboxes
+            if _TICKS_IN_VIEW and axis.axes.name != "3d":
+                update = functools.partial(_update_ticks_in_view, axis)
             last: dict = {}
 
             def state(axis=axis):
@@ -695,7 +821,14 @@ def _ticks_once(fig: Figure):
     return restore
 
 
-_PNG_LEVEL = 3  # zlib level: level 1 would be 0.9x the time at 2-4 % more bytes
+try:  # ISA-L's deflate: 6-7x zlib's speed at level 3 for the same bytes on these figures
+    from isal.isal_zlib import compress as _deflate
+
+    _PNG_LEVEL = 1  # ISA-L's level 1 (0-3): level 3 is 10x the time for 1 % fewer bytes
+except ImportError:  # without it, zlib (the same format, any PNG reader reads both)
+    from zlib import compress as _deflate
+
+    _PNG_LEVEL = 3  # zlib's level 1 would be 0.9x the time at 2-4 % more bytes
 
 
 def _png_chunk(kind: bytes, data: bytes) -> bytes:
@@ -703,21 +836,23 @@ def _png_chunk(kind: bytes, data: bytes) -> bytes:
 
 
 def _write_png(fig: Figure, canvas: FigureCanvasAgg, path) -> None:
-    """Draw ``fig`` on its Agg ``canvas`` and write it to ``path`` as PNG (RGB when the figure is opaque).
+    """Draw ``fig`` on its Agg ``canvas`` and write it to ``path`` as an RGBA PNG, as matplotlib's own
+    writer does.
 
-    Every row gets the PNG 'Up' filter (the difference to the row above: plots are mostly rows that
-    repeat) and the rows go to zlib at level 3. Pillow's encoder tries the five filters on every row and
-    keeps the best; that search was half its time, for files 1-3 % smaller than these. 0.4-0.5x of
-    Pillow's encoding time; any PNG reader reads them (the tests read them with Pillow).
+    Every row of the canvas' RGBA buffer gets the PNG 'Up' filter (the difference to the row above: plots
+    are mostly rows that repeat; an opaque figure's alpha bytes become zeros, which cost almost nothing
+    compressed) and the rows go to ISA-L's deflate (:mod:`isal`, zlib where it is missing). Pillow's
+    encoder tries the five filters on every row and keeps the best, half its time; taking the RGB bytes
+    out of the RGBA buffer row by row for an RGB file took longer than this whole encoding. 4-10 ms a case
+    figure against 25-75 ms for that RGB file with zlib at level 3, files 10-13 % larger; any PNG reader
+    reads them (the tests read them with Pillow).
 
     ``fig``: the figure; ``canvas``: its Agg canvas; ``path``: the file to write.
     """
     canvas.draw()
     w, h = canvas.get_width_height(physical=True)
-    rgba = np.asarray(canvas.buffer_rgba())
-    opaque = to_rgba(fig.get_facecolor())[3] == 1.0
-    rows = (rgba[..., :3] if opaque else rgba).reshape(h, -1)
-    filtered = np.empty((h, rows.shape[1] + 1), dtype=np.uint8)
+    rows = np.asarray(canvas.buffer_rgba()).reshape(h, 4 * w)  # the buffer itself, no copy
+    filtered = np.empty((h, 4 * w + 1), dtype=np.uint8)
     filtered[:, 0] = 2  # filter type Up; the first row's 'above' is zeros
     filtered[0, 1:] = rows[0]
     np.subtract(rows[1:], rows[:-1], out=filtered[1:, 1:])  # modulo 256, as the filter defines
@@ -725,10 +860,10 @@ def _write_png(fig: Figure, canvas: FigureCanvasAgg, path) -> None:
     software = f"Matplotlib version{matplotlib.__version__}, https://matplotlib.org/".encode("latin-1")
     with open(path, "wb") as fh:
         fh.write(b"\x89PNG\r\n\x1a\n")
-        fh.write(_png_chunk(b"IHDR", struct.pack(">IIBBBBB", w, h, 8, 2 if opaque else 6, 0, 0, 0)))
+        fh.write(_png_chunk(b"IHDR", struct.pack(">IIBBBBB", w, h, 8, 6, 0, 0, 0)))
         fh.write(_png_chunk(b"tEXt", b"Software\0" + software))
         fh.write(_png_chunk(b"pHYs", struct.pack(">IIB", ppm, ppm, 1)))
-        fh.write(_png_chunk(b"IDAT", zlib.compress(filtered, _PNG_LEVEL)))
+        fh.write(_png_chunk(b"IDAT", _deflate(filtered, _PNG_LEVEL)))
         fh.write(_png_chunk(b"IEND", b""))
 
 
