@@ -215,21 +215,52 @@ def _matrices(p: HalfCarParams, k: float, c: float):
     """A, B of the linearised half car with spring rate k [N/m] and damper rate c [N s/m] per side.
 
     With generalised coordinates q = (z_s, phi_s, z_u, phi_u), each element acts along a row vector G
-    (its compression is G q) and contributes -G^T F to the generalised forces."""
-    ys, yd, yt = p.spring_half_track, p.damper_half_track, p.tyre_half_track
-    gsL, gsR = np.array([-1.0, -ys, 1.0, ys]), np.array([-1.0, ys, 1.0, -ys])
-    gdL, gdR = np.array([-1.0, -yd, 1.0, yd]), np.array([-1.0, yd, 1.0, -yd])
-    gtL, gtR = np.array([0.0, 0.0, -1.0, -yt]), np.array([0.0, 0.0, -1.0, yt])  # tyre: z_r + G q
-    dg = gsL - gsR
-    K = (k * (np.outer(gsL, gsL) + np.outer(gsR, gsR)) + p.arb_rate * np.outer(dg, dg)
-         + p.tyre_stiffness * (np.outer(gtL, gtL) + np.outer(gtR, gtR)))
-    C = c * (np.outer(gdL, gdL) + np.outer(gdR, gdR)) + p.tyre_damping * (np.outer(gtL, gtL) + np.outer(gtR, gtR))
-    Minv = np.diag(1.0 / np.array([p.sprung_mass, p.roll_inertia, p.axle_mass, p.axle_roll_inertia]))
-    A = np.block([[np.zeros((4, 4)), np.eye(4)], [-Minv @ K, -Minv @ C]])
-    Bq = -Minv @ np.column_stack([p.tyre_stiffness * gtL, p.tyre_stiffness * gtR,
-                                  p.tyre_damping * gtL, p.tyre_damping * gtR])
-    B = np.vstack([np.zeros((4, 4)), Bq])
+    (its compression is G q) and contributes -G^T F to the generalised forces. What does not depend on the
+    two rates is built once per set of the model's other parameters (:func:`_fixed_parts`), and A takes the
+    same operations in the same order as built whole."""
+    springs, dampers, arb, tyre_k, tyre_c, minv, B = _fixed_parts(p)
+    K = k * springs + arb + tyre_k  # as k (gsL gsL^T + gsR gsR^T) + k_arb dg dg^T + k_t (...) built whole
+    C = c * dampers + tyre_c
+    A = np.zeros((8, 8))
+    A[:4, 4:] = np.eye(4)
+    A[4:, :4] = -minv @ K
+    A[4:, 4:] = -minv @ C
     return A, B
+
+
+_FIXED_PARTS: dict[tuple, tuple] = {}  # _fixed_parts: per set of the model's parameters other than the two rates
+
+
+def _fixed_parts(p: HalfCarParams):
+    """The parts of :func:`_matrices` that the spring and damper rates do not change, kept per set of the
+    other parameters (a landscape's designs share them): the spring seats' and dampers' geometric stiffness
+    sums, the anti-roll bar's and the tyres' stiffness and damping matrices, M^-1 and B.
+
+    ``p``: the half-car parameters (masses [kg], inertias [kg m^2], half-tracks [m], tyre and anti-roll-bar
+    rates [N/m, N s/m]).
+    """
+    key = (p.sprung_mass, p.roll_inertia, p.axle_mass, p.axle_roll_inertia, p.tyre_stiffness, p.tyre_damping,
+           p.spring_half_track, p.damper_half_track, p.tyre_half_track, p.arb_rate)
+    parts = _FIXED_PARTS.get(key)
+    if parts is None:
+        ys, yd, yt = p.spring_half_track, p.damper_half_track, p.tyre_half_track
+        gsL, gsR = np.array([-1.0, -ys, 1.0, ys]), np.array([-1.0, ys, 1.0, -ys])
+        gdL, gdR = np.array([-1.0, -yd, 1.0, yd]), np.array([-1.0, yd, 1.0, -yd])
+        gtL, gtR = np.array([0.0, 0.0, -1.0, -yt]), np.array([0.0, 0.0, -1.0, yt])  # tyre: z_r + G q
+        dg = gsL - gsR
+        tyres = np.outer(gtL, gtL) + np.outer(gtR, gtR)
+        minv = np.diag(1.0 / np.array([p.sprung_mass, p.roll_inertia, p.axle_mass, p.axle_roll_inertia]))
+        Bq = -minv @ np.column_stack([p.tyre_stiffness * gtL, p.tyre_stiffness * gtR,
+                                      p.tyre_damping * gtL, p.tyre_damping * gtR])
+        B = np.vstack([np.zeros((4, 4)), Bq])
+        parts = (np.outer(gsL, gsL) + np.outer(gsR, gsR), np.outer(gdL, gdL) + np.outer(gdR, gdR),
+                 p.arb_rate * np.outer(dg, dg), p.tyre_stiffness * tyres, p.tyre_damping * tyres, minv, B)
+        for a in parts:
+            a.flags.writeable = False
+        if len(_FIXED_PARTS) >= 64:
+            _FIXED_PARTS.clear()
+        _FIXED_PARTS[key] = parts
+    return parts
 
 
 def state_space(p: HalfCarParams) -> StateSpace:
@@ -359,7 +390,8 @@ def _linear_response(p: HalfCarParams, left: TrackInput, right: TrackInput) -> T
     Cy, Dy, y0 = _output_map(p, ss)
     U = _stack(left, right)
     rows = [14, 15, 16, 17]
-    X, (ftl, ftr, trl, trr) = integrate_linear(ss, U, left.dt, "half car", Cy[rows], Dy[rows], y0[rows])
+    X, (ftl, ftr, trl, trr) = integrate_linear(ss, U, left.dt, "half car", Cy[rows], Dy[rows], y0[rows],
+                                               stable=p.certainly_stable(left.dt))
     U0 = U[:, ::2]
     leg = p.leg
     if (max(trl.max(), trr.max()) > leg.bump_stop.clearance
@@ -370,10 +402,11 @@ def _linear_response(p: HalfCarParams, left: TrackInput, right: TrackInput) -> T
     sig = {"z_rL": U0[0], "z_rR": U0[1], "zd_rL": U0[2], "zd_rR": U0[3]}
     for i, name in enumerate(STATE):
         sig[name] = X[i]
-    sig.update(travel_L=trl, travel_R=trr, F_tyre_L=ftl, F_tyre_R=ftr, in_contact_L=np.ones_like(ftl),
-               in_contact_R=np.ones_like(ftr))
+    sig.update(travel_L=trl, travel_R=trr, F_tyre_L=ftl, F_tyre_R=ftr)
     lazy = {name: (lambda row=row: output_rows(Cy, Dy, y0, X, U0, (row,))[0])
             for row, name in enumerate(("a_s", "alpha_s", "a_u", "alpha_u", "F_susp_L", "F_susp_R"), start=8)}
+    # both tyres stayed on the road (else the RK4 kernel ran)
+    lazy.update(in_contact_L=lambda: np.ones_like(ftl), in_contact_R=lambda: np.ones_like(ftr))
     return TimeResponse(left.t, sig, UNITS, _info(p), lazy)
 
 
@@ -409,8 +442,13 @@ def _simulate_rk4(p, left, right, x0):
 
 
 def _checked(p: HalfCarParams, r: TimeResponse) -> TimeResponse:
-    """``r`` if it passed the plausibility guards (:mod:`lumped.models.guards`), else SimulationError."""
-    guards.check(r.t, [r["travel_L"], r["travel_R"]], p.leg, "half car", roll=r["phi_s"])
+    """``r`` if it passed the plausibility guards (:mod:`lumped.models.guards`), else SimulationError. The
+    travels' and the roll's extremes come from one compiled pass over the states; the travel arrays are built
+    (and the guards' own check run, for its message) only when a limit is passed."""
+    lo_l, hi_l, lo_r, hi_r, roll = kernels.half_car_extremes(p.static_travel, p.spring_half_track, r["z_s"],
+                                                             r["phi_s"], r["z_u"], r["phi_u"])
+    if not guards.inside(p.leg, (lo_l, lo_r), (hi_l, hi_r), roll):
+        guards.check(r.t, [r["travel_L"], r["travel_R"]], p.leg, "half car", roll=r["phi_s"])
     return r
 
 
