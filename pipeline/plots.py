@@ -397,8 +397,10 @@ def time_histories_figure(result, data: dict | None = None) -> Figure:
         ax.legend(handles=[lines["initial"], lines["optimum"]], fontsize=8, loc="upper right", ncols=2,
                   framealpha=0.85)
         _grid(ax)
-    axes[0].text(t[0] + 0.5 * d["t_cut"], 0.97, "transient\n(not evaluated)", fontsize=7, ha="center", va="top",
-                 color="0.35", transform=axes[0].get_xaxis_transform())
+    # anchored at the band's left edge, not centred on it: a short cut (2 s of a 40 s chirp) is narrower than
+    # the label, which then ran over the axes' left edge
+    axes[0].annotate("transient\n(not evaluated)", (t[0], 0.97), xycoords=axes[0].get_xaxis_transform(),
+                     xytext=(3, 0), textcoords="offset points", fontsize=7, ha="left", va="top", color="0.35")
     axes[-1].set_xlabel("time [s]")
     axes[-1].set_xlim(t[0], t[-1])
     if d["road_frequency"] is not None:
