@@ -97,7 +97,7 @@ def slow_warm() -> None:
     time.sleep(WARM_SECONDS)
 
 
-def _warming(folder: Path, proc=None, timeout: float = 120.0) -> list[int]:
+def _warming(folder: Path, proc=None, timeout: float = 120.0) -> int:
     """The pid of the first worker in :func:`slow_warm`, once it is there (a cold seed's warm-ups take its
     lock one at a time: the other worker waits for it, in its setup too); ``proc``: the job's process, which
     must not end meanwhile."""

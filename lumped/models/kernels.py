@@ -750,9 +750,9 @@ def quarter_car_linear(PT, QT, CyT, DyT, y0, U, X, Y):  # pragma: no cover - com
     """:func:`linear_states_kernel` of the quarter car (4 states, 2 inputs, 2 output rows), the same arguments
     and the same numbers bit for bit (every element summed in the same order), with the matrices' entries and
     the states in scalars: the general form keeps its states in arrays, which the loop stores to and loads
-    back at every step, and the quarter car's short recurrence is bound by that chain (measured 0.67 of its
+    back at every step, and the quarter car's short recurrence is bound by that chain (measured 0.63-0.65 of its
     time for a 40 s run). The half car's recurrence, bound by its arithmetic, gained nothing in this form.
-    ``tests/test_landscape_batch.py`` compares the two.
+    ``tests/test_fast_paths.py`` compares the two.
 
     ``PT``: P^T (4, 4); ``QT``: [Q0 | Qh | Q1]^T (6, 4); ``CyT``, ``DyT``: the output rows' matrices transposed
     (4, 2) and (2, 2) [output unit per state or input unit]; ``y0``: their offsets (2,) [output unit]; ``U``:
